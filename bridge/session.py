@@ -11,6 +11,8 @@ Keys of rover ``R`` (DESIGN.md, data path):
     spherebench/R/twin/up          bytes the ground radio sends, bridge -> twin
     spherebench/R/twin/down        bytes the rover's radio sends, twin -> bridge
     spherebench/R/twin/alive       liveliness token held by the twin process
+    spherebench/R/twin/truth       the twin's ground truth (JSON, 25 Hz of simulated time):
+                                   what no real rover can send, for scoring estimators live
 
 Sessions are peers with explicit endpoints and multicast scouting off (unless asked for): on a
 bench, who talks to whom is written on the command line, never discovered by chance.
@@ -97,6 +99,11 @@ class Keys:
     def twin_down(self) -> str:
         """Bytes from the twin's radio."""
         return self._k("twin/down")
+
+    @property
+    def twin_truth(self) -> str:
+        """The twin's ground truth (bridge.twin_link.truth_json)."""
+        return self._k("twin/truth")
 
     @property
     def twin_alive(self) -> str:

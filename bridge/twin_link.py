@@ -14,6 +14,7 @@ the wall clock.
 
 from __future__ import annotations
 
+import json
 import threading
 from typing import Any
 
@@ -22,6 +23,30 @@ from bridge.session import Keys, undeclare_all
 MAX_QUEUED_BYTES = 64 * 1024
 """Bytes from the bridge held for the rover at most; beyond it the oldest are dropped (a
 stalled twin must not grow without bound). The rover's radio reads far less per tick."""
+
+
+TRUTH_FIELDS = ("t", "x", "y", "z", "speed", "heading", "forward", "lateral", "soc", "pack_v")
+"""Keys of a twin/truth sample: sim time (s, = the firmware's time since boot), shell centre
+(m, world), speed along the heading (m/s), heading (rad), pendulum-assembly forward and lateral
+angles from the vertical (rad, the SB_PENDULUM definitions), state of charge (0..1) and pack
+terminal voltage (V)."""
+
+
+def truth_json(truth: Any) -> str:
+    """One twin/truth sample (TRUTH_FIELDS) from a ``sim.twin.Truth``."""
+    x, y, z = truth.pos
+    values = (truth.t, x, y, z, truth.speed, truth.heading, truth.forward, truth.lateral,
+              truth.soc, truth.pack_voltage)  # fmt: skip
+    return json.dumps(dict(zip(TRUTH_FIELDS, (round(v, 7) for v in values), strict=True)))
+
+
+def parse_truth(payload: bytes | str) -> dict[str, float] | None:
+    """A twin/truth sample as a dict of floats, or None when it is not one (ignored)."""
+    try:
+        d = json.loads(payload)
+        return {k: float(d[k]) for k in TRUTH_FIELDS}
+    except (ValueError, KeyError, TypeError):
+        return None
 
 
 class ZenohGroundLink:
@@ -41,8 +66,16 @@ class ZenohGroundLink:
             self.keys.twin_down, congestion_control=zenoh.CongestionControl.DROP
         )
         self._sub = session.declare_subscriber(self.keys.twin_up, self._on_up)
+        self._truth_pub = session.declare_publisher(
+            self.keys.twin_truth, congestion_control=zenoh.CongestionControl.DROP
+        )
         self._token = session.liveliness().declare_token(self.keys.twin_alive)
         self._closed = False
+
+    def publish_truth(self, twin: Any) -> None:
+        """Publish the twin's ground truth now on twin/truth (``twin``: sim.twin.Twin)."""
+        if not self._closed:
+            self._truth_pub.put(truth_json(twin.truth()), encoding="application/json")
 
     def _on_up(self, sample: Any) -> None:
         data = sample.payload.to_bytes()
@@ -87,4 +120,4 @@ class ZenohGroundLink:
         if self._closed:
             return
         self._closed = True
-        undeclare_all((self._token, self._sub, self._pub))
+        undeclare_all((self._token, self._sub, self._pub, self._truth_pub))

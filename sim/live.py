@@ -24,7 +24,7 @@ import numpy as np
 from sim.air_link import AirLink, link_from
 from sim.scenario import Scenario, ScenarioError
 from sim.sil import ClosedLoopPilot, GroundLink, closed_loop_twin
-from sim.twin import SimulationError
+from sim.twin import SimulationError, Twin
 
 MIN_SLEEP_S = 0.001
 """Wall seconds ahead of the pace before the runner sleeps (shorter sleeps cost more than they
@@ -86,12 +86,15 @@ def run_live(
     duration_s: float | None = None,
     clock: Callable[[], float] = time.monotonic,
     on_start: Callable[[], None] | None = None,
+    observe: Callable[[Twin], None] | None = None,
+    observe_period_s: float = 0.04,
 ) -> LiveResult:
     """Fly the closed-loop twin of ``scenario`` with ``ground`` on the far side of its radio,
     paced at ``rate`` x real time, until ``stop`` is set or ``duration_s`` simulated seconds
     have run (None: no end). The ground link drives the rover; the scenario gives the ground,
     the physics, the firmware and the radio (its reference table is only checked). ``on_start``
-    is called once the twin is built, just before the first tick."""
+    is called once the twin is built, just before the first tick; ``observe(twin)`` every
+    ``observe_period_s`` simulated seconds (the twin's ground-truth channel)."""
     if scenario.drive.mode != "closed-loop":
         raise ScenarioError(
             f'{scenario.name or "scenario"}: the live twin needs [drive] mode = "closed-loop" '
@@ -104,6 +107,7 @@ def run_live(
     pilot = ClosedLoopPilot(scenario, twin, ground)
     pilot.ground = radio_wrapped(scenario, pilot, ground)
     per_second = max(1, round(1.0 / twin.tick_s))
+    per_observe = max(1, round(observe_period_s / twin.tick_s))
     end = math.inf if duration_s is None else duration_s - 0.5 * twin.tick_s
     if on_start is not None:
         on_start()
@@ -113,6 +117,8 @@ def run_live(
     while not stop.is_set() and twin.now < end:
         twin.tick(pilot.setpoint_for_tick(twin))
         i += 1
+        if observe is not None and i % per_observe == 0:
+            observe(twin)
         if i % per_second == 0 and not np.isfinite(twin.data.qpos).all():
             raise SimulationError(f"physics diverged at t = {twin.now:.3f} s (non-finite state)")
         wait = pacer.delay(twin.now)

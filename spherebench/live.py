@@ -80,6 +80,7 @@ class LiveTwin:
                 rate=self.rate,
                 duration_s=self.duration_s,
                 on_start=self.started.set,
+                observe=self.link.publish_truth,
             )
             self.result = res.summary
             return res.summary
