@@ -11,10 +11,14 @@ MAVProxy log both directions) are not played back to it. A damaged log is report
 (``status()["problem"]``, also logged as a warning) and its good records still play. A time
 step backwards in the log plays at once; a gap longer than MAX_GAP_S (a paused recording, or a
 damaged timestamp) is shortened to one GAP_AFTER_S, so the replay never stalls for hours.
+
+Seeking (``from_s``) is by time: the index holds each frame's recorded offset, and the first
+frame played is found by bisection on it, never by a byte offset into the file.
 """
 
 from __future__ import annotations
 
+import bisect
 import logging
 import time
 from collections.abc import Callable
@@ -48,15 +52,20 @@ class ReplayEndpoint(Endpoint):
         clock: Callable[[], float] = time.monotonic,
         loop: bool = True,
         skip_system_id: int | None = GCS_SYSTEM_ID,
+        from_s: float = 0.0,
     ) -> None:
         """``clock``: seconds, monotonic (paces the replay); ``loop``: start again at the end
-        (else stop); ``skip_system_id``: frames of this sender are not played (None: all)."""
+        (else stop); ``skip_system_id``: frames of this sender are not played (None: all);
+        ``from_s``: start this many recorded seconds into the log (after the first frame)."""
         super().__init__(spec, context)
         self.path = Path(str(spec.args["path"]))
         self.speed = float(spec.args.get("speed", 1.0))
         if not self.speed > 0:
             raise ValueError(f"replay speed must be > 0, got {self.speed}")
         self.loop = loop
+        if not from_s >= 0:
+            raise ValueError(f"replay start must be >= 0 s, got {from_s}")
+        self.from_us = round(from_s * 1e6)
         self._clock = clock
         self._skip = skip_system_id
         self._times: list[int] = []  # recorded offset of each frame, µs (gaps capped)
@@ -95,8 +104,14 @@ class ReplayEndpoint(Endpoint):
                 f"replay:{self.path}: no MAVLink records to play "
                 f"({len(data)} bytes{'; ' + stats.problem if stats.problem else ''})"
             )
+        if self.from_us > self._times[-1]:
+            raise EndpointError(
+                f"replay:{self.path}: cannot start at {self.from_us * 1e-6:.1f} s, the log is "
+                f"{self._times[-1] * 1e-6:.1f} s long - give a smaller --from"
+            )
         self._start = self._clock()
-        self._next = self._pass = 0
+        self._next = bisect.bisect_left(self._times, self.from_us)
+        self._pass = 0
         self._last_out = self._start
         self._open = True
 
@@ -131,7 +146,7 @@ class ReplayEndpoint(Endpoint):
         """The frames due since the last poll, in recorded order."""
         if not self._open or self._start is None or self.finished:
             return b""
-        elapsed_us = (self._clock() - self._start) * self.speed * 1e6 + 1e-3  # recorded µs
+        elapsed_us = self.elapsed_s * 1e6 + 1e-3
         out = bytearray()
         n = len(self._frames)
         while True:
@@ -149,6 +164,14 @@ class ReplayEndpoint(Endpoint):
         if out:
             self._last_out = self._clock()
         return bytes(out)
+
+    @property
+    def elapsed_s(self) -> float:
+        """Recorded seconds since the log's first frame that the replay has reached (the
+        passes before this one included), by its clock."""
+        if self._start is None:
+            return self.from_us * 1e-6
+        return (self._clock() - self._start) * self.speed + self.from_us * 1e-6
 
     @property
     def finished(self) -> bool:

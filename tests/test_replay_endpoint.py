@@ -188,3 +188,22 @@ def test_record_tlog_refuses_an_open_loop_scenario_in_one_line(tmp_path, capsys)
     err = capsys.readouterr().err
     assert "closed-loop" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_seeking_starts_at_the_first_frame_at_or_after_the_time(tmp_path):
+    # 10 heartbeats 1 s apart; from 3.5 s: the frame at 4 s is first, due 0.5 s later
+    path = _write(tmp_path / "hb.tlog", [(i * 1_000_000, f) for i, f in enumerate(_heartbeats(10))])
+    ep, clock = _replay(path, loop=False, from_s=3.5)
+    assert ep.elapsed_s == pytest.approx(3.5)
+    assert _count(ep.poll()) == 0
+    clock.t += 0.5
+    assert _count(ep.poll()) == 1
+    clock.t += 5.0
+    assert _count(ep.poll()) == 5  # 5..9 s: the rest, then the end
+    assert ep.finished
+
+
+def test_seeking_past_the_end_is_refused_in_one_line(tmp_path):
+    path = _write(tmp_path / "hb.tlog", [(i * 1_000_000, f) for i, f in enumerate(_heartbeats(3))])
+    with pytest.raises(EndpointError, match=r"cannot start at 9\.0 s, the log is 2\.0 s long"):
+        _replay(path, from_s=9.0)
