@@ -1,0 +1,464 @@
+"""The ground station's MAVLink session with one rover. Pure: it takes the time (s, any
+monotonic clock) and the operator's input and returns the bytes to send; it takes decoded
+downlink messages and keeps the rover's state, the link state and a log of events. No
+sockets, no wall clock.
+
+What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
+
+- HEARTBEAT (MAV_TYPE_GCS) at 1 Hz from the first tick;
+- MANUAL_CONTROL at a constant 25 Hz while armed or arming (``manual_control_from``: speed,
+  lateral, dead-man bit), whether or not the stick moved; phase-locked to the arm press, so
+  frames are exactly 0.04 s apart when ticked on a multiple of it;
+- COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM on an arm / disarm / e-stop press, sent at once
+  and again every 0.5 s, ``confirmation`` counting 1, 2, ... on the repeats (common.xml), up
+  to 5 tries, until the rover's COMMAND_ACK; an e-stop is a forced disarm (param2 = 21196)
+  and keeps the dead-man bit clear until the next arm press.
+
+Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
+
+- ``lost``: no rover HEARTBEAT for more than 3.5 s (QGroundControl's comm-lost time), or none
+  yet;
+- ``degraded``: the last HEARTBEAT is more than 1.5 s old (at least one missed), or more than
+  20 % of the rover's frames went missing over the last 5 s (from the gaps in its sequence
+  numbers, judged once 20 frames are expected);
+- ``connected`` otherwise.
+
+The rover's HEARTBEAT carries its firmware mode in ``custom_mode`` (SB_FIRMWARE_MODE:
+calibrating, disarmed, armed, failsafe) and MAV_MODE_FLAG_SAFETY_ARMED in ``base_mode`` while
+armed or in failsafe.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from groundstation.operator_input import OperatorInput
+from protocol.codec import (
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    MANUAL_SPEED_FULL_SCALE_MPS,
+    ROVER_COMPONENT_ID,
+    ROVER_SYSTEM_ID,
+    MavCodec,
+    Message,
+    dialect,
+    manual_control_from,
+)
+
+HEARTBEAT_PERIOD_S = 1.0
+MANUAL_PERIOD_S = 0.04
+"""25 Hz, QGroundControl's default MANUAL_CONTROL rate."""
+COMMAND_RETRY_S = 0.5
+COMMAND_TRIES = 5
+LINK_LOST_S = 3.5
+"""No rover HEARTBEAT for longer than this: link lost (QGroundControl)."""
+HEARTBEAT_LATE_S = 1.5
+"""A rover HEARTBEAT older than this (1.5 periods): at least one missed, link degraded."""
+LOSS_WINDOW_S = 5.0
+LOSS_DEGRADED = 0.2
+"""Fraction of the rover's frames missing over LOSS_WINDOW_S above which the link is degraded."""
+LOSS_MIN_FRAMES = 20
+GAP_MAX_S = 1.0
+"""Sequence gaps across a silence longer than this are not counted (the 8-bit sequence number
+may have wrapped; the heartbeat age covers such outages)."""
+FORCE_DISARM = 21196.0
+"""MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm (common.xml)."""
+DEFAULT_LATERAL_LIMIT_RAD = 0.45
+"""The firmware's default lateral_max_rad (parameter LAT_MAX), rad."""
+
+LINK_STATES = ("connected", "degraded", "lost")
+_EPS = 1e-9
+_MODE_NAMES = {
+    k: e.name.removeprefix("SB_FIRMWARE_MODE_").lower()
+    for k, e in dialect.enums["SB_FIRMWARE_MODE"].items()
+    if e.name.startswith("SB_FIRMWARE_MODE_") and e.name != "SB_FIRMWARE_MODE_ENUM_END"
+}
+
+
+def _result_name(result: int) -> str:
+    entry = dialect.enums["MAV_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_RESULT_") if entry is not None else str(result)
+
+
+@dataclass(frozen=True)
+class SessionEvent:
+    """Something the operator should see and the log should keep."""
+
+    t_s: float
+    """When, on the session's clock, s."""
+    level: str
+    """"info", "warning" or "error"."""
+    text: str
+
+
+@dataclass(frozen=True)
+class SessionStatus:
+    """The session's view now, for the screen."""
+
+    link_state: str
+    """One of LINK_STATES."""
+    rover_mode: str | None
+    """Firmware mode from the last rover HEARTBEAT (None before one)."""
+    rover_armed: bool | None
+    """MAV_MODE_FLAG_SAFETY_ARMED of the last rover HEARTBEAT (None before one)."""
+    heartbeat_age_s: float | None
+    """Time since the last rover HEARTBEAT, s."""
+    loss_fraction: float
+    """Rover frames missing over the last LOSS_WINDOW_S (0..1)."""
+    pending_command: str | None
+    """"arm", "disarm" or "estop" while it waits for its ACK."""
+    rssi: int | None
+    """RADIO_STATUS rssi of the last one seen (None before one)."""
+    remrssi: int | None
+    frames_received: int
+    """Rover frames seen."""
+    frames_missing: int
+    """Rover frames inferred lost from sequence gaps."""
+
+
+@dataclass
+class _Command:
+    kind: str
+    param1: float
+    param2: float
+    tries: int
+    next_s: float
+    warned: bool = False
+    then: _Command | None = None
+    """Sent once this one is accepted (the arm behind a clearing disarm)."""
+
+
+class GcsSession:
+    """One ground station's MAVLink session with the rover ``target_system`` (see the module
+    docstring for what it sends and how it judges the link).
+
+    ``lateral_limit_rad`` is the rover's lateral limit (firmware parameter LAT_MAX): MANUAL_
+    CONTROL's y is lateral / limit x 1000, so the two must agree.
+    """
+
+    def __init__(
+        self,
+        target_system: int = ROVER_SYSTEM_ID,
+        target_component: int = ROVER_COMPONENT_ID,
+        lateral_limit_rad: float = DEFAULT_LATERAL_LIMIT_RAD,
+        system_id: int = GCS_SYSTEM_ID,
+        component_id: int = GCS_COMPONENT_ID,
+        manual_period_s: float = MANUAL_PERIOD_S,
+        command_retry_s: float = COMMAND_RETRY_S,
+        command_tries: int = COMMAND_TRIES,
+    ) -> None:
+        if not (math.isfinite(lateral_limit_rad) and lateral_limit_rad > 0.0):
+            raise ValueError(f"lateral_limit_rad must be finite and > 0, got {lateral_limit_rad}")
+        if not manual_period_s > 0.0 or not command_retry_s > 0.0 or command_tries < 1:
+            raise ValueError("manual_period_s and command_retry_s must be > 0, tries >= 1")
+        self.target_system = target_system
+        self.target_component = target_component
+        self.lateral_limit_rad = lateral_limit_rad
+        self.manual_period_s = manual_period_s
+        self.command_retry_s = command_retry_s
+        self.command_tries = command_tries
+        self.codec = MavCodec(system_id, component_id)
+        self._events: list[SessionEvent] = []
+        self._hb_k = 0
+        self._hb_t0: float | None = None
+        self._manual_t0: float | None = None
+        self._manual_k = 0
+        self._armed_intent = False
+        self._estop_latched = False
+        self._command: _Command | None = None
+        self._link = "lost"
+        self._ever_connected = False
+        self._lost_since: float | None = None
+        self._last_hb: float | None = None
+        self.rover_mode: str | None = None
+        self.rover_armed: bool | None = None
+        self._last_seq: int | None = None
+        self._last_rx: float | None = None
+        self._window: deque[tuple[float, int]] = deque()  # (t, frames missing before this one)
+        self.frames_received = 0
+        self.frames_missing = 0
+        self.rssi: int | None = None
+        self.remrssi: int | None = None
+        self.manual_sent = 0
+        """MANUAL_CONTROL frames sent so far."""
+
+    # --- uplink ---------------------------------------------------------------------------
+
+    def tick(self, now_s: float, inp: OperatorInput) -> bytes:
+        """The frames to send at ``now_s`` for the operator's input ``inp``. Call it at least
+        at 25 Hz (on a multiple of 0.04 s for exactly even MANUAL_CONTROL spacing)."""
+        out = bytearray()
+        self._update_link(now_s)
+        if self._hb_t0 is None:
+            self._hb_t0 = now_s
+        if now_s >= self._hb_t0 + self._hb_k * HEARTBEAT_PERIOD_S - _EPS:
+            self._hb_k = math.floor((now_s - self._hb_t0) / HEARTBEAT_PERIOD_S + _EPS) + 1
+            out += self.codec.encode(
+                dialect.MAVLink_heartbeat_message(
+                    dialect.MAV_TYPE_GCS, dialect.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+                )
+            )
+        self._edges(now_s, inp)
+        self._retry(now_s, out)
+        if self._armed_intent or self.rover_armed:
+            self._manual(now_s, inp, out)
+        else:
+            self._manual_t0 = None
+        return bytes(out)
+
+    def _edges(self, now_s: float, inp: OperatorInput) -> None:
+        if inp.estop:
+            self._armed_intent = False
+            self._estop_latched = True
+            self._event(now_s, "warning", "E-STOP: forced disarm sent, dead-man released")
+            self._start(now_s, "estop", 0.0, FORCE_DISARM)
+        elif inp.disarm:
+            self._armed_intent = False
+            self._start(now_s, "disarm", 0.0, 0.0)
+        elif inp.arm:
+            self._armed_intent = True
+            self._estop_latched = False
+            self._start(now_s, "arm", 1.0, 0.0, clear_first=self.rover_mode == "disarmed")
+
+    def _start(
+        self, now_s: float, kind: str, p1: float, p2: float, clear_first: bool = False
+    ) -> None:
+        pending = self._command
+        if pending is not None and pending.kind == kind and kind != "estop":
+            return  # already on its way; a second press does not restart the retries
+        cmd = _Command(kind, p1, p2, tries=0, next_s=now_s)
+        if clear_first:
+            # The firmware arms on a fresh arm request only: once it has disarmed itself
+            # (failsafe, then standstill) its request is still "armed", so an arm alone is
+            # DENIED. A disarm first makes the edge; it is harmless on a disarmed rover.
+            cmd = _Command(kind, 0.0, 0.0, tries=0, next_s=now_s, then=cmd)
+        self._command = cmd
+
+    def _command_frame(self, cmd: _Command, confirmation: int) -> bytes:
+        return self.codec.encode(
+            dialect.MAVLink_command_long_message(
+                self.target_system,
+                self.target_component,
+                dialect.MAV_CMD_COMPONENT_ARM_DISARM,
+                min(255, confirmation),
+                cmd.param1,
+                cmd.param2,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
+
+    def _retry(self, now_s: float, out: bytearray) -> None:
+        cmd = self._command
+        if cmd is None or now_s < cmd.next_s - _EPS:
+            return
+        if cmd.tries >= self.command_tries:
+            self._command = None
+            if cmd.kind == "arm":
+                self._armed_intent = False
+            self._event(
+                now_s,
+                "error",
+                f"{cmd.kind} timed out: no COMMAND_ACK after {cmd.tries} tries "
+                f"({cmd.tries * self.command_retry_s:g} s)",
+            )
+            return
+        out += self._command_frame(cmd, confirmation=cmd.tries)
+        cmd.tries += 1
+        cmd.next_s = now_s + self.command_retry_s
+
+    def _manual(self, now_s: float, inp: OperatorInput, out: bytearray) -> None:
+        period = self.manual_period_s
+        if self._manual_t0 is None:
+            self._manual_t0, self._manual_k = now_s, 0
+        if now_s < self._manual_t0 + self._manual_k * period - _EPS:
+            return
+        self._manual_k += 1
+        if now_s >= self._manual_t0 + self._manual_k * period - _EPS:
+            self._manual_t0, self._manual_k = now_s, 1  # ticked too slowly: restart the phase
+        speed, lateral = inp.speed_mps, math.radians(inp.lateral_deg)
+        enable = inp.enable and self._armed_intent and not self._estop_latched
+        if not (math.isfinite(speed) and math.isfinite(lateral)):
+            speed, lateral, enable = 0.0, 0.0, False
+        speed = max(-MANUAL_SPEED_FULL_SCALE_MPS, min(MANUAL_SPEED_FULL_SCALE_MPS, speed))
+        lim = self.lateral_limit_rad
+        lateral = max(-lim, min(lim, lateral))
+        out += self.codec.encode(
+            manual_control_from(speed, lateral, lim, enable, self.target_system)
+        )
+        self.manual_sent += 1
+
+    # --- downlink -------------------------------------------------------------------------
+
+    def feed(self, data: bytes, now_s: float) -> list[Message]:
+        """Decode downlink bytes (any chunking) and hand every message to on_message."""
+        msgs = self.codec.feed(data)
+        for msg in msgs:
+            self.on_message(msg, now_s)
+        return msgs
+
+    def on_message(self, msg: Message, now_s: float) -> None:
+        """One decoded downlink message received at ``now_s``."""
+        kind = msg.get_type()
+        if kind == "RADIO_STATUS":
+            self.rssi, self.remrssi = int(msg.rssi), int(msg.remrssi)
+            return
+        if msg.get_srcSystem() != self.target_system:
+            return
+        self._count_sequence(msg, now_s)
+        if kind == "HEARTBEAT" and msg.type != dialect.MAV_TYPE_GCS:
+            self._on_heartbeat(msg, now_s)
+        elif kind == "COMMAND_ACK":
+            self._on_ack(msg, now_s)
+        self._update_link(now_s)
+
+    def _count_sequence(self, msg: Message, now_s: float) -> None:
+        seq = int(msg.get_seq())
+        missing = 0
+        if self._last_seq is not None and self._last_rx is not None:
+            gap = (seq - self._last_seq - 1) % 256
+            if now_s - self._last_rx <= GAP_MAX_S and gap < 192:  # >= 192: a repeat, not a gap
+                missing = gap
+        self._last_seq, self._last_rx = seq, now_s
+        self.frames_received += 1
+        self.frames_missing += missing
+        self._window.append((now_s, missing))
+
+    def _on_heartbeat(self, msg: Message, now_s: float) -> None:
+        self._last_hb = now_s
+        mode = _MODE_NAMES.get(int(msg.custom_mode), f"mode {msg.custom_mode}")
+        armed = bool(msg.base_mode & dialect.MAV_MODE_FLAG_SAFETY_ARMED)
+        if mode != self.rover_mode:
+            if mode == "failsafe":
+                self._event(
+                    now_s, "error", "rover FAILSAFE: no fresh command in time; it stops itself"
+                )
+            else:
+                self._event(now_s, "info", f"rover mode: {mode}")
+        if armed != self.rover_armed and self.rover_armed is not None:
+            self._event(now_s, "info", "rover armed" if armed else "rover disarmed")
+        if self.rover_armed and not armed and self._command is None:
+            self._armed_intent = False  # it disarmed itself (after a failsafe stop)
+        self.rover_mode, self.rover_armed = mode, armed
+
+    def _on_ack(self, msg: Message, now_s: float) -> None:
+        cmd = self._command
+        if (
+            cmd is None
+            or msg.command != dialect.MAV_CMD_COMPONENT_ARM_DISARM
+            or msg.target_system not in (0, self.codec.system_id)
+        ):
+            return
+        result = int(msg.result)
+        if result == dialect.MAV_RESULT_ACCEPTED:
+            self._command = cmd.then
+            if cmd.then is not None:
+                cmd.then.next_s = now_s  # goes out with the next tick
+            else:
+                self._event(now_s, "info", f"{cmd.kind} accepted by the rover")
+        elif result in (dialect.MAV_RESULT_TEMPORARILY_REJECTED, dialect.MAV_RESULT_IN_PROGRESS):
+            if not cmd.warned:
+                cmd.warned = True
+                self._event(now_s, "warning", f"{cmd.kind}: {_result_name(result)}, retrying")
+        else:
+            self._command = None
+            if cmd.kind == "arm":
+                self._armed_intent = False
+            self._event(now_s, "error", f"{cmd.kind} rejected by the rover: {_result_name(result)}")
+
+    # --- link state -----------------------------------------------------------------------
+
+    def _loss(self, now_s: float) -> tuple[float, int]:
+        w = self._window
+        while w and w[0][0] < now_s - LOSS_WINDOW_S:
+            w.popleft()
+        missing = sum(m for _, m in w)
+        expected = missing + len(w)
+        return (missing / expected if expected else 0.0), expected
+
+    def _judge(self, now_s: float) -> tuple[str, str]:
+        if self._last_hb is None:
+            return "lost", "no rover heartbeat yet"
+        age = now_s - self._last_hb
+        if age > LINK_LOST_S:
+            return "lost", f"no rover heartbeat for {LINK_LOST_S:g} s"
+        if age > HEARTBEAT_LATE_S:
+            return "degraded", f"rover heartbeat late ({age:.1f} s old)"
+        loss, expected = self._loss(now_s)
+        if expected >= LOSS_MIN_FRAMES and loss > LOSS_DEGRADED:
+            return "degraded", f"{loss:.0%} of rover frames lost over {LOSS_WINDOW_S:g} s"
+        return "connected", "rover heartbeat on time"
+
+    def _update_link(self, now_s: float) -> None:
+        state, why = self._judge(now_s)
+        old = self._link
+        if state == old:
+            return
+        self._link = state
+        if state == "lost":
+            if self._ever_connected:
+                self._lost_since = now_s
+                self._event(now_s, "error", f"link lost: {why}")
+            return
+        if not self._ever_connected:
+            self._ever_connected = True
+            self._event(now_s, "info", f"link connected ({why})")
+        elif old == "lost":
+            gone = now_s - self._lost_since if self._lost_since is not None else 0.0
+            self._event(now_s, "info", f"link restored after {gone:.1f} s ({state})")
+        if state == "degraded":
+            self._event(now_s, "warning", f"link degraded: {why}")
+        elif old == "degraded":
+            self._event(now_s, "info", "link connected again")
+
+    @property
+    def link_state(self) -> str:
+        """ "connected", "degraded" or "lost" as of the last tick or message."""
+        return self._link
+
+    def status(self, now_s: float) -> SessionStatus:
+        """The view at ``now_s`` (does not change the link state or log events)."""
+        loss, _ = self._loss(now_s)
+        return SessionStatus(
+            link_state=self._link,
+            rover_mode=self.rover_mode,
+            rover_armed=self.rover_armed,
+            heartbeat_age_s=None if self._last_hb is None else now_s - self._last_hb,
+            loss_fraction=loss,
+            pending_command=None if self._command is None else self._command.kind,
+            rssi=self.rssi,
+            remrssi=self.remrssi,
+            frames_received=self.frames_received,
+            frames_missing=self.frames_missing,
+        )
+
+    def status_line(self, now_s: float) -> str:
+        """One line for the screen, e.g. "link connected | rover armed | loss 0 % | hb 0.3 s"."""
+        s = self.status(now_s)
+        hb = "never" if s.heartbeat_age_s is None else f"{s.heartbeat_age_s:.1f} s ago"
+        parts = [
+            f"link {s.link_state}",
+            f"rover {s.rover_mode or '?'}",
+            f"loss {s.loss_fraction:.0%}",
+        ]
+        parts.append(f"heartbeat {hb}")
+        if s.pending_command:
+            parts.append(f"{s.pending_command} pending")
+        if self._estop_latched:
+            parts.append("E-STOP (arm to clear)")
+        return " | ".join(parts)
+
+    # --- events ---------------------------------------------------------------------------
+
+    def _event(self, t: float, level: str, text: str) -> None:
+        self._events.append(SessionEvent(t, level, text))
+
+    def drain_events(self) -> list[SessionEvent]:
+        """The events since the last call, oldest first."""
+        out, self._events = self._events, []
+        return out
