@@ -309,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench.live import add_parsers
 
     add_parsers(sub)
+    from spherebench import mission_cli
+
+    mission_cli.add_parsers(sub)
     return p
 
 

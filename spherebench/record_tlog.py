@@ -1,11 +1,13 @@
-"""``spherebench record-tlog``: a mission log (.tlog) of a closed-loop scenario, made in lockstep.
+"""``spherebench record-tlog``: a mission log of a closed-loop scenario, made in lockstep.
 
 The scenario runs as ``spherebench sim`` runs it (the C firmware flies the twin; the scripted
 ground station drives it over the modelled NRF24 link when the scenario has one), with the
-ground station's end teed: every MAVLink frame that reaches it is written as a .tlog record
-stamped with the simulated time of its arrival, from a fixed start (so the same scenario gives
-the same file). The log is what a ground station would have recorded, losses included, and
-what ``replay:FILE.tlog`` plays back.
+ground station's end teed: every MAVLink frame the ground station sends and every one that
+reaches it is written as a .tlog record stamped with the simulated time (from a fixed start,
+so the same scenario gives the same file), through ``groundstation.mission_log``: the sidecar
+``FILE.tlog.json`` carries the scenario, its seed and the exact clock (``time_base`` "sim"),
+so ``spherebench resim`` can fly the recorded commands again. The log is what a ground station
+would have recorded, losses included, and what ``replay:FILE.tlog`` plays back.
 """
 
 from __future__ import annotations
@@ -13,10 +15,16 @@ from __future__ import annotations
 import math
 from collections import Counter
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, Protocol
 
-from protocol.codec import MavCodec
-from protocol.tlog import TlogWriter
+from groundstation.mission_log import (
+    MissionLogError,
+    MissionLogWriter,
+    MissionMeta,
+    scenario_record,
+    sidecar_path,
+)
+from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
 from sim.runner import run_scenario
 from sim.scenario import Scenario, ScenarioError
 from sim.sil import GroundLink
@@ -25,19 +33,36 @@ DEFAULT_START_UNIX_S = 1_767_225_600
 """Timestamp of simulated t = 0 in the log: 2026-01-01T00:00:00Z, s since the Unix epoch."""
 
 
-class TlogTee:
-    """A GroundLink that records what reaches the ground station, then passes it on."""
+class RecordSink(Protocol):
+    """Where a TlogTee puts records (MissionLogWriter, protocol.tlog.TlogWriter)."""
 
-    def __init__(self, inner: GroundLink, writer: TlogWriter, start_us: int) -> None:
+    def write(self, t_us: int, frame: bytes) -> None:
+        """One record: ``frame`` at ``t_us`` µs."""
+        ...
+
+
+class TlogTee:
+    """A GroundLink that records what the ground station sends and what reaches it, then
+    passes both on unchanged."""
+
+    def __init__(self, inner: GroundLink, writer: RecordSink, start_us: int) -> None:
         self.inner = inner
         self.writer = writer
         self.start_us = start_us
         self.codec = MavCodec()
+        self.up_codec = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self.by_type: Counter[str] = Counter()
+        self.up_by_type: Counter[str] = Counter()
 
     def to_rover(self, now: float) -> bytes:
-        """What the ground station sends at ``now`` (s): not recorded."""
-        return self.inner.to_rover(now)
+        """What the ground station sends at ``now`` (s): one record per frame."""
+        data = self.inner.to_rover(now)
+        if data:
+            t_us = self.start_us + round(now * 1e6)
+            for msg in self.up_codec.feed(data):
+                self.writer.write(t_us, bytes(msg.get_msgbuf()))
+                self.up_by_type[msg.get_type()] += 1
+        return data
 
     def from_rover(self, data: bytes, now: float) -> None:
         """Frames that reached the ground at ``now`` (s): one record each (valid frames only,
@@ -54,11 +79,7 @@ class TlogTee:
         return self.inner.summary()
 
 
-def record_tlog(
-    scenario: Scenario, out: BinaryIO, start_unix_s: float = DEFAULT_START_UNIX_S
-) -> dict[str, Any]:
-    """Run a closed-loop ``scenario`` to its end, writing the ground's downlink to ``out``;
-    returns what was written (records, bytes, frames by type, sim seconds)."""
+def _check(scenario: Scenario, start_unix_s: float) -> None:
     if scenario.drive.mode != "closed-loop":
         raise ScenarioError(
             f"{scenario.name}: record-tlog needs a closed-loop scenario ([drive] mode = "
@@ -66,7 +87,14 @@ def record_tlog(
         )
     if not (math.isfinite(start_unix_s) and start_unix_s >= 0):
         raise ScenarioError(f"--start-unix must be a time >= 0 s, got {start_unix_s}")
-    writer = TlogWriter(out)
+
+
+def record_tlog(
+    scenario: Scenario, writer: RecordSink, start_unix_s: float = DEFAULT_START_UNIX_S
+) -> dict[str, Any]:
+    """Run a closed-loop ``scenario`` to its end, writing both directions of the ground's link
+    to ``writer``; returns what was written (frames by type each way, sim seconds)."""
+    _check(scenario, start_unix_s)
     start_us = round(start_unix_s * 1e6)
     tees: list[TlogTee] = []
 
@@ -78,25 +106,48 @@ def record_tlog(
     return {
         "scenario": scenario.name,
         "sim_seconds": result.summary["sim_seconds"],
-        "records": writer.records,
-        "bytes": writer.bytes_written,
         "start_unix_s": start_unix_s,
         "frames_by_type": dict(sorted(tees[0].by_type.items())),
+        "uplink_by_type": dict(sorted(tees[0].up_by_type.items())),
         "link": result.summary["link"],
     }
 
 
 def record_tlog_file(
-    scenario: Scenario, path: Path, start_unix_s: float = DEFAULT_START_UNIX_S
+    scenario: Scenario,
+    path: Path,
+    start_unix_s: float = DEFAULT_START_UNIX_S,
+    toml_path: Path | None = None,
 ) -> dict[str, Any]:
-    """record_tlog into ``path`` (written whole, then moved into place)."""
-    tmp = path.with_name(path.name + ".part")
+    """record_tlog into the mission log ``path`` (+ its sidecar, the scenario, seed and sim
+    clock in it); nothing is left behind when the run fails."""
+    _check(scenario, start_unix_s)
+    start_us = round(start_unix_s * 1e6)
+    meta = MissionMeta(
+        rover="sil",
+        endpoint="lockstep",
+        started_unix=start_unix_s,
+        scenario=scenario_record(scenario, toml_path),
+        seed=scenario.seed,
+        clock={"time_base": "sim", "t0_unix_us": start_us},
+    )
     try:
-        with tmp.open("wb") as f:
-            report = record_tlog(scenario, f, start_unix_s)
-        tmp.replace(path)
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return {**report, "path": str(path)}
+        writer = MissionLogWriter(path, meta)
+    except MissionLogError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        report = record_tlog(scenario, writer, start_unix_s)
+        side = writer.close()
+    except BaseException:
+        writer.abort()
+        path.unlink(missing_ok=True)
+        sidecar_path(path).unlink(missing_ok=True)
+        raise
+    return {
+        **report,
+        "records": writer.records,
+        "bytes": writer.bytes_written,
+        "frames": side["frames"],
+        "path": str(path),
+        "sidecar": str(sidecar_path(path)),
+    }

@@ -167,19 +167,25 @@ def test_record_tlog_writes_a_log_the_replay_plays(tmp_path, capsys):
     assert "records" in capsys.readouterr().out
     records, stats = read_tlog(out.read_bytes())
     assert stats.problem is None and len(records) > 150
-    types = {dialect.mavlink_map[r.msgid].msgname for r in records}
+    down = [r for r in records if r.sysid != GCS_SYSTEM_ID]
+    up = [r for r in records if r.sysid == GCS_SYSTEM_ID]
+    types = {dialect.mavlink_map[r.msgid].msgname for r in down}
     assert {"HEARTBEAT", "COMMAND_ACK", "ATTITUDE", "RADIO_STATUS"} <= types
+    # both ways: the ground station's own frames are in the log too
+    assert {dialect.mavlink_map[r.msgid].msgname for r in up} == {
+        "HEARTBEAT", "COMMAND_LONG", "MANUAL_CONTROL"
+    }  # fmt: skip
     # the same scenario gives the same log, byte for byte
     again = tmp_path / "again.tlog"
     assert main(["record-tlog", "--scenario", "demo", "--duration", "2", "--out", str(again)]) == 0
     assert again.read_bytes() == out.read_bytes()
-    # and the same kinds of frame as the golden log (made the same way, 4 s)
+    # and the same kinds of rover frame as the golden log (made the same way, 4 s, downlink only)
     golden, _ = read_tlog(GOLDEN.read_bytes())
     assert types == {dialect.mavlink_map[r.msgid].msgname for r in golden}
-    assert records[0].t_us == golden[0].t_us
+    assert down[0].t_us == golden[0].t_us
     ep, clock = _replay(out, loop=False)
     clock.t += 10.0
-    assert _count(ep.poll()) == len(records)
+    assert _count(ep.poll()) == len(down)
 
 
 def test_record_tlog_refuses_an_open_loop_scenario_in_one_line(tmp_path, capsys):

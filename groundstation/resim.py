@@ -1,0 +1,378 @@
+"""``spherebench resim``: fly a mission log's recorded commands again and measure the departure.
+
+The log's sidecar gives the scenario and seed; the same twin and firmware-in-the-loop run is
+built (``sim.runner.run_scenario``), but instead of the scenario's scripted operator the ground
+side sends the RECORDED uplink frames (HEARTBEAT, MANUAL_CONTROL, COMMAND_LONG, ... byte for
+byte) at their recorded times, through the scenario's radio model. The new downlink is then
+compared with the recorded one signal by signal, aligned on the firmware's ``time_boot_ms``.
+
+Clock mapping (tlog µs -> simulated s): the firmware's ``time_boot_ms`` is simulated time since
+boot, so for each downlink frame that carries it, ``t_us - 1000 * time_boot_ms`` is the epoch
+of sim t = 0 plus that frame's delivery delay. The smallest such value over the log is taken as
+the epoch (``time_boot_ms`` unwrapped across the 32-bit µs wrap at 71.6 min); over 10 s and more
+of log a rate other than 1 (a twin run at ``--rate X``) is fitted from the first and last
+frames. The estimate is late by the fastest delivery seen (ms on loopback), so the recorded
+commands land up to a firmware tick early. A log made in lockstep (``spherebench record-tlog``)
+carries its exact epoch in the sidecar (``clock.time_base = "sim"``), which is used instead.
+
+What to expect: a lockstep log resims to zero departure, frame for frame (the twin, sensor
+noise, radio losses and firmware are deterministic for a seed). A live log (paced twin, Zenoh)
+does not: its commands reached the rover after wall-clock delays that are not in the log, so
+they land a tick or so off, the radio model's losses fall on different packets, and the
+telemetry departs by about the sensor-noise level (a few cm/s, tenths of a degree) rather
+than zero; the default thresholds allow for that and flag a firmware that flies differently.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from typing import Any
+
+from groundstation.mission_log import MissionLog, MissionLogError, scenario_from_record
+from protocol.codec import MavCodec, Message
+from protocol.tlog import TlogRecord
+from sim.sil import GroundLink
+
+WRAP_MS = 4_294_967.296
+"""The firmware's µs clock is 32 bits: time_boot_ms goes back to 0 after this many ms."""
+
+THRESHOLDS: dict[str, float] = {
+    "speed_mps": 0.05,
+    "forward_rad": math.radians(1.0),
+    "lateral_rad": math.radians(1.0),
+    "setpoint1_a": 0.3,
+    "setpoint2_a": 0.3,
+    "current1_a": 0.3,
+    "current2_a": 0.3,
+    "pack_voltage_v": 0.1,
+    "roll_rad": math.radians(2.0),
+    "pitch_rad": math.radians(10.0),
+    "yaw_rad": math.radians(10.0),
+}
+"""RMS departure allowed per signal (SI units, rad for angles) before resim flags it."""
+ANGLES = frozenset({"roll_rad", "pitch_rad", "yaw_rad"})
+"""Signals compared modulo 2 pi."""
+MIN_COVERAGE = 0.9
+"""Share of the recorded samples of a signal the new run must also have."""
+MODE_TIME_TOL_S = 0.25
+"""How far a mode change may move (SB_MOTORS comes at 10 Hz)."""
+
+
+class ResimError(ValueError):
+    """The log cannot be re-flown (one line: what is missing and how to get it)."""
+
+
+@dataclass(frozen=True)
+class ClockMap:
+    """tlog µs -> simulated µs: ``sim_us = rate * (t_us - epoch_us)``."""
+
+    epoch_us: float
+    rate: float
+    source: str
+    """"sidecar" (exact, lockstep log) or "time_boot_ms" (estimated from the downlink)."""
+
+    def sim_us(self, t_us: int) -> int:
+        """Simulated time of a record stamped ``t_us``, µs."""
+        return round(self.rate * (t_us - self.epoch_us))
+
+
+def unwrap_ms(values: Iterable[int]) -> list[float]:
+    """time_boot_ms in arrival order, unwrapped across the firmware clock's wrap (ms)."""
+    out: list[float] = []
+    wraps = 0
+    prev: int | None = None
+    for v in values:
+        if prev is not None and v < prev - WRAP_MS / 2:
+            wraps += 1
+        prev = v
+        out.append(v + wraps * WRAP_MS)
+    return out
+
+
+def clock_from_downlink(samples: list[tuple[int, int]]) -> ClockMap:
+    """The clock map from (t_us, time_boot_ms) of downlink frames in arrival order (pure)."""
+    if not samples:
+        raise ResimError("no downlink frame with time_boot_ms in the log: cannot map its clock")
+    t = [s[0] for s in samples]
+    ms = unwrap_ms(s[1] for s in samples)
+    rate = 1.0
+    span_us = t[-1] - t[0]
+    if span_us >= 10e6:
+        fitted = (ms[-1] - ms[0]) * 1000.0 / span_us
+        if abs(fitted - 1.0) > 0.01:  # below that it is wall-clock jitter, not a rate
+            rate = fitted
+    epoch = min(ti - 1000.0 * mi / rate for ti, mi in zip(t, ms, strict=True))
+    return ClockMap(epoch, rate, "time_boot_ms")
+
+
+def _decode(records: Iterable[TlogRecord]) -> list[tuple[int, Message]]:
+    codec = MavCodec()
+    out = []
+    for r in records:
+        for msg in codec.feed(r.frame):
+            out.append((r.t_us, msg))
+    return out
+
+
+def clock_for(log: MissionLog, downlink: list[tuple[int, Message]]) -> ClockMap:
+    """The exact clock of a lockstep log (sidecar), else the estimate from time_boot_ms."""
+    clock = (log.meta or {}).get("clock") or {}
+    if clock.get("time_base") == "sim" and isinstance(clock.get("t0_unix_us"), int):
+        return ClockMap(float(clock["t0_unix_us"]), 1.0, "sidecar")
+    return clock_from_downlink(
+        [(t, int(m.time_boot_ms)) for t, m in downlink if hasattr(m, "time_boot_ms")]
+    )
+
+
+@dataclass
+class Telemetry:
+    """Signals keyed by unwrapped time_boot_ms (ms), and the firmware's mode changes."""
+
+    signals: dict[str, dict[float, float]]
+    modes: list[tuple[float, int]]
+
+
+def extract_telemetry(msgs: Iterable[Message]) -> Telemetry:
+    """SB_PENDULUM speed / forward / lateral, SB_MOTORS current setpoints, measured currents
+    (when the drivers report them), pack voltage and mode, and
+    ATTITUDE from downlink messages in arrival order (pure; SI units, rad)."""
+    sig: dict[str, dict[float, float]] = {k: {} for k in THRESHOLDS}
+    modes: list[tuple[float, int]] = []
+    wraps, prev = 0, None
+    for m in msgs:
+        tb = getattr(m, "time_boot_ms", None)
+        if tb is None:
+            continue
+        if prev is not None and tb < prev - WRAP_MS / 2:
+            wraps += 1
+        prev = tb
+        key = tb + wraps * WRAP_MS
+        name = m.get_type()
+        if name == "SB_PENDULUM":
+            sig["speed_mps"][key] = m.speed
+            sig["forward_rad"][key] = m.forward
+            sig["lateral_rad"][key] = m.lateral
+        elif name == "SB_MOTORS":
+            sig["setpoint1_a"][key] = m.setpoint1 / 100.0
+            sig["setpoint2_a"][key] = m.setpoint2 / 100.0
+            for i, field_ in ((1, m.current1), (2, m.current2)):
+                if field_ != 0x7FFF:  # INT16_MAX: not measured
+                    sig[f"current{i}_a"][key] = field_ / 100.0
+            sig["pack_voltage_v"][key] = m.pack_voltage / 1000.0
+            if not modes or modes[-1][1] != m.mode:
+                modes.append((key, int(m.mode)))
+        elif name == "ATTITUDE":
+            sig["roll_rad"][key] = m.roll
+            sig["pitch_rad"][key] = m.pitch
+            sig["yaw_rad"][key] = m.yaw
+    return Telemetry(sig, modes)
+
+
+def compare(
+    recorded: Telemetry, new: Telemetry, thresholds: dict[str, float] | None = None
+) -> dict[str, Any]:
+    """RMS and max difference per signal on the samples both runs have, coverage, mode
+    changes, and the verdict (pure)."""
+    th = {**THRESHOLDS, **(thresholds or {})}
+    out: dict[str, Any] = {"signals": {}, "ok": True}
+    for name, rec in recorded.signals.items():
+        cur = new.signals.get(name, {})
+        common = sorted(rec.keys() & cur.keys())
+        diffs = []
+        for k in common:
+            d = cur[k] - rec[k]
+            if name in ANGLES:
+                d = math.remainder(d, math.tau)
+            diffs.append(d)
+        rms = math.sqrt(sum(d * d for d in diffs) / len(diffs)) if diffs else None
+        peak = max((abs(d) for d in diffs), default=None)
+        coverage = len(common) / len(rec) if rec else None
+        ok = (not rec) or (
+            rms is not None
+            and rms <= th[name]
+            and coverage is not None
+            and coverage >= MIN_COVERAGE
+        )
+        out["signals"][name] = {
+            "n_recorded": len(rec), "n_new": len(cur), "n_common": len(common),
+            "coverage": coverage, "rms": rms, "max": peak, "threshold_rms": th[name], "ok": ok,
+        }  # fmt: skip
+        out["ok"] = out["ok"] and ok
+    rec_seq = [m for _, m in recorded.modes]
+    new_seq = [m for _, m in new.modes]
+    shift = (
+        max((abs(a[0] - b[0]) / 1000.0 for a, b in zip(recorded.modes, new.modes, strict=True)),
+            default=0.0)
+        if rec_seq == new_seq else None
+    )  # fmt: skip
+    modes_ok = shift is not None and shift <= MODE_TIME_TOL_S
+    out["modes"] = {
+        "recorded": [{"t_s": t / 1000.0, "mode": m} for t, m in recorded.modes],
+        "new": [{"t_s": t / 1000.0, "mode": m} for t, m in new.modes],
+        "max_shift_s": shift,
+        "tolerance_s": MODE_TIME_TOL_S,
+        "ok": modes_ok,
+    }
+    out["ok"] = out["ok"] and modes_ok
+    return out
+
+
+class RecordedGround:
+    """A GroundLink that sends recorded uplink frames at their simulated times and collects
+    what reaches the ground."""
+
+    def __init__(self, uplink: list[tuple[int, bytes]]) -> None:
+        """``uplink``: (sim µs, frame) in the order they were sent."""
+        self.uplink = sorted(uplink, key=lambda u: u[0])
+        self._next = 0
+        self.codec = MavCodec()
+        self.received: list[Message] = []
+        self.frames_down: list[bytes] = []
+
+    def to_rover(self, now: float) -> bytes:
+        """The recorded frames due by ``now`` (s), concatenated."""
+        now_us = round(now * 1e6)
+        i = self._next
+        while i < len(self.uplink) and self.uplink[i][0] <= now_us:
+            i += 1
+        out = b"".join(f for _, f in self.uplink[self._next : i])
+        self._next = i
+        return out
+
+    def from_rover(self, data: bytes, now: float) -> None:
+        """Telemetry that reached the ground at ``now`` (s): decoded and kept."""
+        for msg in self.codec.feed(data):
+            self.received.append(msg)
+            self.frames_down.append(bytes(msg.get_msgbuf()))
+
+    def summary(self) -> dict:
+        """Frames sent and received."""
+        return {"frames_up_fed": self._next, "frames_down": len(self.received)}
+
+
+def parse_overrides(
+    items: Iterable[str], what: str, allowed: Iterable[str], where: str | None = None
+) -> dict[str, float]:
+    """NAME=VALUE strings -> {name: float} (ResimError naming the bad item; ``where`` says
+    where the names are listed, else they are listed)."""
+    names = set(allowed)
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ResimError(f"{what} {item!r}: write NAME=VALUE")
+        if name not in names:
+            known = where or f"one of: {', '.join(sorted(names))}"
+            raise ResimError(f"{what} {name!r}: unknown ({known})")
+        try:
+            v = float(value)
+        except ValueError:
+            raise ResimError(f"{what} {name}={value!r}: not a number") from None
+        if not math.isfinite(v):
+            raise ResimError(f"{what} {name}={value}: must be finite")
+        out[name] = v
+    return out
+
+
+def resim(
+    log: MissionLog,
+    firmware_params: dict[str, float] | None = None,
+    thresholds: dict[str, float] | None = None,
+) -> dict[str, Any]:
+    """Re-fly ``log``'s recorded uplink in the twin of its sidecar (scenario, seed), the
+    firmware parameters overridden by ``firmware_params``; the departure report."""
+    from sim.runner import run_scenario
+
+    meta = log.meta or {}
+    if not meta.get("scenario"):
+        raise ResimError(
+            f"{log.path}: the sidecar names no scenario, so there is no twin to re-fly it in "
+            "(resim needs a log recorded against the twin)"
+        )
+    sc = scenario_from_record(meta["scenario"], str(log.path))
+    if sc.drive.mode != "closed-loop":
+        raise ResimError(f"{log.path}: scenario {sc.name!r} is not closed-loop; nothing to re-fly")
+    if isinstance(meta.get("seed"), int):
+        sc = replace(sc, seed=meta["seed"])
+    if firmware_params:
+        merged = {**dict(sc.firmware.params), **firmware_params}
+        sc = replace(sc, firmware=replace(sc.firmware, params=tuple(sorted(merged.items()))))
+    down = _decode(log.downlink)
+    clock = clock_for(log, down)
+    uplink = [(clock.sim_us(r.t_us), r.frame) for r in log.uplink]
+    if not uplink:
+        raise ResimError(f"{log.path}: no ground-station frames in the log: nothing to re-fly")
+    if clock.source != "sidecar":
+        span_s = clock.sim_us(log.end_us) / 1e6 + sc.firmware.tick
+        sc = replace(sc, duration=max(sc.firmware.tick, min(sc.duration, span_s)))
+    ground = RecordedGround(uplink)
+
+    def use_recording(_scripted: GroundLink) -> GroundLink:
+        return ground
+
+    result = run_scenario(sc, wrap_operator=use_recording)
+    recorded = extract_telemetry(m for _, m in down)
+    new = extract_telemetry(ground.received)
+    report = compare(recorded, new, thresholds)
+    rec_frames = [r.frame for r in log.downlink]
+    same = sum(a == b for a, b in zip(rec_frames, ground.frames_down, strict=False))
+    return {
+        "log": str(log.path),
+        "scenario": sc.name,
+        "seed": sc.seed,
+        "firmware_params": dict(firmware_params or {}),
+        "clock": {"source": clock.source, "epoch_us": clock.epoch_us, "rate": clock.rate},
+        "sim_seconds": result.summary["sim_seconds"],
+        "uplink_frames_fed": ground.summary()["frames_up_fed"],
+        "downlink_frames": {"recorded": len(rec_frames), "new": len(ground.frames_down)},
+        "identical_frames": same,
+        **report,
+    }
+
+
+def format_resim(report: dict[str, Any]) -> list[str]:
+    """The report as lines for a terminal."""
+    lines = [
+        f"resim {report['log']}: {report['scenario']} seed {report['seed']}, "
+        f"{report['sim_seconds']:.1f} s, {report['uplink_frames_fed']} recorded commands fed "
+        f"(clock: {report['clock']['source']})",
+        f"  downlink frames: {report['downlink_frames']['recorded']} recorded, "
+        f"{report['downlink_frames']['new']} new, {report['identical_frames']} identical",
+        f"  {'signal':16s} {'n':>6s} {'cover':>6s} {'rms':>10s} {'max':>10s} {'limit':>10s}",
+    ]
+    for name, s in report["signals"].items():
+        if not s["n_recorded"]:
+            lines.append(f"  {name:16s} (not in the log)")
+            continue
+        rms = "-" if s["rms"] is None else f"{s['rms']:.4g}"
+        peak = "-" if s["max"] is None else f"{s['max']:.4g}"
+        lines.append(
+            f"  {name:16s} {s['n_common']:6d} {s['coverage']:6.0%} {rms:>10s} {peak:>10s} "
+            f"{s['threshold_rms']:10.4g} {'ok' if s['ok'] else 'DEPARTS'}"
+        )
+    m = report["modes"]
+    shift = (
+        "different sequence" if m["max_shift_s"] is None else f"max shift {m['max_shift_s']:.2f} s"
+    )
+    lines.append(f"  mode changes: {len(m['recorded'])} recorded, {len(m['new'])} new, {shift}")
+    lines.append("  verdict: " + ("same flight" if report["ok"] else "DEPARTS from the recording"))
+    return lines
+
+
+__all__ = [
+    "THRESHOLDS",
+    "ClockMap",
+    "MissionLogError",
+    "RecordedGround",
+    "ResimError",
+    "Telemetry",
+    "clock_from_downlink",
+    "compare",
+    "extract_telemetry",
+    "format_resim",
+    "parse_overrides",
+    "resim",
+    "unwrap_ms",
+]
