@@ -308,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from spherebench.live import add_parsers
 
+    from spherebench.bench_estimator import add_parsers as add_bench_estimator
+
+    add_bench_estimator(bsub)
     add_parsers(sub)
     from spherebench import mission_cli
 

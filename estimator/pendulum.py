@@ -1,0 +1,285 @@
+"""Pendulum-angle Kalman filter for the ground station: forward and lateral pendulum angles,
+their rates and the gyro biases from both IMUs and the differential's encoders.
+
+Pure logic (filterpy + numpy): samples with their sample time in, estimates out; no MuJoCo,
+no Zenoh, no wall clock. It takes the telemetry the ground station receives (SB_IMU_PENDULUM,
+SB_IMU_DIFFERENTIAL, SB_ENCODERS at 25 Hz each, through :class:`FilterBase`), runs its own boot
+calibration (estimator.pendulum_inputs), and predicts through lost frames.
+
+Model (an extended Kalman filter, ``filterpy.kalman.ExtendedKalmanFilter``; 17 states)::
+
+    pitch, pitch', pitch''   forward swing of the differential box about the shaft (rad, /s, /s^2)
+    roll, roll'              lean of the main shaft about the heading (rad, rad/s)
+    yaw'                     heading rate (rad/s)
+    beta, beta', beta''      shell rotation about the shaft, beta = q_fwd - pitch (rad, /s, /s^2)
+    b_box[3], b_pend[3]      residual gyro biases after the boot calibration (rad/s)
+    q_lat, q_lat'            lateral joint angle of the differential (rad, rad/s)
+
+Process: constant acceleration for pitch and beta, constant rate for roll and q_lat, random
+walk for yaw rate and biases (``filterpy.common.Q_continuous_white_noise`` spectral densities,
+exact for any gap, so a lost frame only means a longer prediction).
+
+Measurements:
+
+* encoders (eq. 2.1-2.2, joint angles from pendulum_inputs.EncoderTracker):
+  ``q_fwd = pitch + beta`` and ``q_lat`` (linear);
+* box gyro: ``w_box + b_box`` with ``w_box = (c_p roll' + s_p c_r yaw', s_r yaw' - pitch',
+  -s_p roll' + c_p c_r yaw')`` (the box is ``Rx(roll) Ry(-pitch)`` in the heading frame);
+* pendulum gyro: ``Rx(q_lat)^T (w_box + q_lat' e_x) + b_pend``;
+* both accelerometers, the specific force at the sensor::
+
+      f = R^T (a_c + g e_z) + alpha x r + w x (w x r)
+
+  with the shell-centre acceleration of rolling without slip ``a_c = (R_s c_r beta'',
+  v yaw', 0)``, ``v = R_s c_r (beta' + s_r yaw')`` in the heading frame (R_s the shell radius,
+  yaw' v the centripetal term of a turn), and the swing's own tangential and centripetal
+  acceleration at the sensor's lever arm ``r`` from the shell centre (``alpha`` the box's
+  angular acceleration ``(0, -pitch'', 0)``, plus the lateral joint's for the pendulum IMU).
+  The pendulum IMU's ``r`` turns with ``q_lat``.
+
+Left out (small next to the sensors' own scale errors): the slope's vertical component of the
+rolling acceleration, roll'' and q_lat'' in the lever-arm terms, shell slip.
+
+Output: the truth's forward and lateral angles from pitch, roll and q_lat
+(pendulum_inputs.angles_from_box); forward rate = pitch', lateral rate = roll' + q_lat'.
+
+Constants: shell radius 0.25 m (thesis table 4.1); sensor lever arms from the IMU mounting
+(sim/models/rover.xml sites ``imu_differential`` (0.03, 0, 0.02) m on the box and
+``imu_pendulum`` (0, 0.02, -0.12) m on the pendulum, from the shaft centre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estimator.pendulum_inputs import (
+    G0_MPS2,
+    FilterBase,
+    ImuSample,
+    PendulumEstimate,
+    angles_from_box,
+)
+
+SHELL_RADIUS_M = 0.25  # thesis table 4.1
+R_BOX_IMU_M = (0.03, 0.0, 0.02)  # box IMU from the shell centre, box frame (rover.xml)
+R_PEND_IMU_M = (0.0, 0.02, -0.12)  # pendulum IMU from the shell centre, pendulum frame
+
+(TH, THD, THDD, PH, PHD, PSD, BE, BED, BEDD) = range(9)
+BD, BP, QL, QLD = 9, 12, 15, 16
+N_STATES = 17
+_JAC_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """Noise model of :class:`PendulumKalman` (tuned on the seeds named in
+    spherebench.bench_estimator.TUNING_SEEDS). Process spectral densities: ``q_pitch_jerk``
+    and ``q_beta_jerk`` (rad^2/s^5), ``q_roll_acc`` and ``q_lat_acc`` (rad^2/s^3),
+    ``q_yaw_acc`` (rad^2/s^3), ``q_bias`` (rad^2/s^3, gyro bias random walk). Measurement
+    standard deviations: ``gyro_sigma_rps`` (rad/s: white noise plus the +-3 % scale errors at
+    typical rates), ``acc_box_sigma_mps2`` / ``acc_pend_sigma_mps2`` (m/s^2: noise, contact
+    vibration, unmodelled terms), ``encoder_sigma_rad`` (rad). ``gate_sigma``: an
+    accelerometer sample whose normalised innovation exceeds it is skipped (a bump)."""
+
+    q_pitch_jerk: float = 2000.0
+    q_beta_jerk: float = 5000.0
+    q_roll_acc: float = 0.5
+    q_lat_acc: float = 50.0
+    q_yaw_acc: float = 5.0
+    q_bias: float = 1e-8
+    gyro_sigma_rps: float = 0.01
+    acc_box_sigma_mps2: float = 0.5
+    acc_pend_sigma_mps2: float = 1.0
+    encoder_sigma_rad: float = 1e-4
+    gate_sigma: float = 6.0
+
+
+def _transition(dt: float) -> np.ndarray:
+    """State transition over ``dt`` (s)."""
+    f = np.eye(N_STATES)
+    for i in (TH, BE):
+        f[i, i + 1] = f[i + 1, i + 2] = dt
+        f[i, i + 2] = 0.5 * dt * dt
+    f[PH, PHD] = dt
+    f[QL, QLD] = dt
+    return f
+
+
+def _process_noise(dt: float, p: KalmanParams) -> np.ndarray:
+    """Process noise over ``dt`` (s), continuous white noise integrated exactly."""
+    q = np.zeros((N_STATES, N_STATES))
+    q[TH : TH + 3, TH : TH + 3] = Q_continuous_white_noise(3, dt, p.q_pitch_jerk)
+    q[BE : BE + 3, BE : BE + 3] = Q_continuous_white_noise(3, dt, p.q_beta_jerk)
+    q[PH : PH + 2, PH : PH + 2] = Q_continuous_white_noise(2, dt, p.q_roll_acc)
+    q[QL : QL + 2, QL : QL + 2] = Q_continuous_white_noise(2, dt, p.q_lat_acc)
+    q[PSD, PSD] = p.q_yaw_acc * dt
+    for i in range(BD, BD + 6):
+        q[i, i] = p.q_bias * dt
+    return q
+
+
+def _cross(a: tuple, b: tuple) -> tuple:
+    """Cross product of two 3-tuples of equal-shape arrays."""
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    )
+
+
+def imu_model(x: np.ndarray, pendulum: bool) -> np.ndarray:
+    """Predicted (gyro rad/s, specific force m/s^2) of one IMU, (6, m) for states ``x``
+    (17, m): the measurement function of the filter, vectorised over state columns."""
+    th, thd, thdd, ph, phd, psd = x[TH], x[THD], x[THDD], x[PH], x[PHD], x[PSD]
+    cth, sth, cph, sph = np.cos(th), np.sin(th), np.cos(ph), np.sin(ph)
+    w = (cth * phd + sth * cph * psd, sph * psd - thd, -sth * phd + cth * cph * psd)
+    v = SHELL_RADIUS_M * cph * (x[BED] + sph * psd)
+    ax, ay, az = SHELL_RADIUS_M * cph * x[BEDD], v * psd, G0_MPS2
+    # R^T (a_c + g e_z) with R = Rx(roll) Ry(-pitch): Ry(pitch) Rx(-roll)
+    vy, vz = cph * ay + sph * az, -sph * ay + cph * az
+    grav = (cth * ax + sth * vz, vy, -sth * ax + cth * vz)
+    alpha = (0.0 * th, -thdd, 0.0 * th)
+    if pendulum:
+        ql, qld = x[QL], x[QLD]
+        cq, sq = np.cos(ql), np.sin(ql)
+        px, py, pz = R_PEND_IMU_M
+        r = (px + 0.0 * ql, cq * py - sq * pz, sq * py + cq * pz)  # Rx(q_lat) r_p
+        w = (w[0] + qld, w[1], w[2])
+        wq = _cross(w, (qld, 0.0 * ql, 0.0 * ql))
+        alpha = (alpha[0] + wq[0], alpha[1] + wq[1], alpha[2] + wq[2])
+    else:
+        r = tuple(c + 0.0 * th for c in R_BOX_IMU_M)
+    t1, wr = _cross(alpha, r), _cross(w, r)
+    t2 = _cross(w, wr)
+    f = tuple(grav[k] + t1[k] + t2[k] for k in range(3))
+    if pendulum:  # into the pendulum frame: Rx(-q_lat)
+        w = (w[0], cq * w[1] + sq * w[2], -sq * w[1] + cq * w[2])
+        f = (f[0], cq * f[1] + sq * f[2], -sq * f[1] + cq * f[2])
+        b = BP
+    else:
+        b = BD
+    return np.array([w[0] + x[b], w[1] + x[b + 1], w[2] + x[b + 2], f[0], f[1], f[2]])
+
+
+def _jacobian(x: np.ndarray, pendulum: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(h(x), dh/dx) by forward differences, all columns in one vectorised evaluation."""
+    cols = np.repeat(x.reshape(-1, 1), N_STATES + 1, axis=1)
+    cols[np.arange(N_STATES), np.arange(1, N_STATES + 1)] += _JAC_EPS
+    h = imu_model(cols, pendulum)
+    return h[:, 0], (h[:, 1:] - h[:, :1]) / _JAC_EPS
+
+
+class PendulumKalman(FilterBase):
+    """The pendulum-angle EKF (see the module docstring); implements
+    pendulum_inputs.PendulumFilter. Sample times must not go backwards by more than
+    ``late_s``: a sample up to that much older than the filter is applied at the filter's time,
+    an older one is dropped (counted in ``dropped``)."""
+
+    def __init__(self, params: KalmanParams | None = None, late_s: float = 0.05) -> None:
+        super().__init__()
+        self.params = params or KalmanParams()
+        self.late_s = late_s
+        self.dropped = 0
+        self.gated = 0
+        self.t_s: float | None = None
+        p = self.params
+        ekf = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=6)
+        ekf.x = np.zeros((N_STATES, 1))
+        ekf.P = np.diag(
+            [0.02**2, 0.05**2, 1.0, 0.02**2, 0.05**2, 0.05**2, 1.0, 0.2**2, 1.0]
+            + [0.005**2] * 6
+            + [0.01**2, 0.05**2]
+        )
+        self.ekf = ekf
+        g2, ab, ap = p.gyro_sigma_rps**2, p.acc_box_sigma_mps2**2, p.acc_pend_sigma_mps2**2
+        self._r_box = np.diag([g2] * 3 + [ab] * 3)
+        self._r_pend = np.diag([g2] * 3 + [ap] * 3)
+        self._r_enc = np.diag([p.encoder_sigma_rad**2] * 2)
+        self._h_enc = np.zeros((2, N_STATES))
+        self._h_enc[0, TH] = self._h_enc[0, BE] = self._h_enc[1, QL] = 1.0
+
+    def _advance(self, t_s: float) -> bool:
+        """Predict to ``t_s``; False when the sample is too late to use."""
+        if self.t_s is None:
+            self.t_s = t_s
+            return True
+        dt = t_s - self.t_s
+        if dt < -self.late_s:
+            self.dropped += 1
+            return False
+        if dt > 0.0:
+            self.ekf.F = _transition(dt)
+            self.ekf.Q = _process_noise(dt, self.params)
+            self.ekf.predict()
+            self.t_s = t_s
+        return True
+
+    def _imu(self, s: ImuSample, pendulum: bool) -> None:
+        if not self._advance(s.t_s):
+            return
+        ekf = self.ekf
+        x = ekf.x[:, 0]
+        h, jac = _jacobian(x, pendulum)
+        z = np.concatenate([s.gyro_rps, s.acc_mps2])
+        r = self._r_pend if pendulum else self._r_box
+        # gate the accelerometer on its normalised innovation (bumps, contact chatter)
+        s_mat = jac @ ekf.P @ jac.T + r
+        nu = z - h
+        d2 = nu[3:] @ np.linalg.solve(s_mat[3:, 3:], nu[3:])
+        keep = slice(None) if d2 <= 3 * self.params.gate_sigma**2 else slice(0, 3)
+        if keep != slice(None):
+            self.gated += 1
+        hk, jk, rk = h[keep], jac[keep], r[keep, keep]
+        ekf.update(
+            z[keep].reshape(-1, 1),
+            lambda _x, j=jk: j,
+            lambda _x, hv=hk: hv.reshape(-1, 1),
+            R=rk,
+        )
+
+    def _pendulum(self, s: ImuSample) -> None:
+        self._imu(s, pendulum=True)
+
+    def _differential(self, s: ImuSample) -> None:
+        self._imu(s, pendulum=False)
+
+    def _encoders(self, t_s: float, forward_joint: float, lateral_joint: float) -> None:
+        if not self._advance(t_s):
+            return
+        h = self._h_enc
+        self.ekf.update(
+            np.array([[forward_joint], [lateral_joint]]),
+            lambda _x: h,
+            lambda x: h @ x,
+            R=self._r_enc,
+        )
+
+    def state_at(self, t_s: float) -> np.ndarray:
+        """The state (17,) predicted to ``t_s`` (s) without changing the filter."""
+        x = self.ekf.x[:, 0]
+        if self.t_s is None or t_s <= self.t_s:
+            return x.copy()
+        return _transition(t_s - self.t_s) @ x
+
+    def estimate(self, t_s: float) -> PendulumEstimate | None:
+        """The estimate at ``t_s`` (s), predicted from the last sample; None before the boot
+        calibration is done."""
+        if self.t_s is None:
+            return None
+        x = self.state_at(t_s)
+        fwd, lat = angles_from_box(float(x[TH]), float(x[PH]), float(x[QL]))
+        return PendulumEstimate(t_s, fwd, lat, float(x[THD]), float(x[PHD] + x[QLD]))
+
+    @property
+    def gyro_bias_rps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Total gyro offsets (boot calibration + the filter's residual), box and pendulum,
+        rad/s."""
+        x = self.ekf.x[:, 0]
+        return (
+            self.cal_differential.gyro_bias_rps + x[BD : BD + 3],  # type: ignore[operator]
+            self.cal_pendulum.gyro_bias_rps + x[BP : BP + 3],  # type: ignore[operator]
+        )

@@ -1,0 +1,262 @@
+"""Raw SB_* telemetry to SI values, the boot calibration and the pendulum geometry shared by
+every pendulum-angle filter (estimator.pendulum, estimator.pendulum_baselines).
+
+Pure: numbers in, numbers out; no MuJoCo, no Zenoh, no wall clock.
+
+Scaling (protocol/spherebench.xml): MPU-6050 at AFS_SEL = 1 (8192 LSB/g) and FS_SEL = 1
+(65.5 LSB/(deg/s)); HEDL 5540 encoders, 2000 counts per motor turn, through the 81:1 GP 42 C
+and the differential, ``motor1 = 81 (forward + lateral)``, ``motor2 = 81 (forward - lateral)``
+(thesis eq. 2.1-2.2, sim/models/rover.xml). Sample times are ``time_boot_ms`` / 1000 (the
+firmware's clock starts with the twin's, at t = 0).
+
+Geometry (the twin's ground truth, sim/twin.py ``assembly_angles``): the differential box turns
+about the main shaft (its y axis) with the pendulum's forward swing; the pendulum hangs from the
+box through the lateral joint (about the box's x axis). In the heading frame (x forward
+horizontal, y left, z up) the box is ``Rx(roll) Ry(-pitch)``: ``pitch`` is the forward swing
+and ``roll`` the lean of the main shaft. World "up" seen by the box is then
+``u = (sin pitch cos roll, sin roll, cos pitch cos roll)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+G0_MPS2 = 9.80665  # standard gravity, m/s^2
+ACCEL_LSB_PER_G = 8192.0  # MPU-6050 AFS_SEL = 1
+GYRO_LSB_PER_DPS = 65.5  # MPU-6050 FS_SEL = 1
+ENCODER_COUNTS_PER_TURN = 2000.0  # HEDL 5540, quadrature
+GEAR_RATIO = 81.0  # GP 42 C
+CALIBRATION_S = 1.0  # boot calibration window, s (the firmware's calibration_s default)
+
+_ACC_SCALE = G0_MPS2 / ACCEL_LSB_PER_G  # m/s^2 per LSB
+_GYRO_SCALE = math.radians(1.0) / GYRO_LSB_PER_DPS  # rad/s per LSB
+_JOINT_PER_COUNT = 2.0 * math.pi / ENCODER_COUNTS_PER_TURN / GEAR_RATIO  # joint rad per count
+
+
+class PendulumEstimate(NamedTuple):
+    """A pendulum-angle estimate at ``t_s`` (s): forward and lateral angles of the pendulum
+    assembly from the downward vertical (rad, as the twin's truth defines them) and their rates
+    (rad/s)."""
+
+    t_s: float
+    forward_rad: float
+    lateral_rad: float
+    forward_rate_rps: float
+    lateral_rate_rps: float
+
+
+class ImuSample(NamedTuple):
+    """One IMU sample in SI: time (s), specific force (m/s^2) and angular rate (rad/s), each a
+    length-3 array in the sensor frame."""
+
+    t_s: float
+    acc_mps2: np.ndarray
+    gyro_rps: np.ndarray
+
+
+def sample_time_s(time_boot_ms: int) -> float:
+    """Sample time (s) of a message's ``time_boot_ms`` (ms since the firmware booted)."""
+    return time_boot_ms * 1e-3
+
+
+def imu_from_message(msg: Any) -> ImuSample:
+    """SI sample from a decoded SB_IMU_PENDULUM / SB_IMU_DIFFERENTIAL message (raw LSB)."""
+    acc = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=np.float64) * _ACC_SCALE
+    gyro = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=np.float64) * _GYRO_SCALE
+    return ImuSample(sample_time_s(msg.time_boot_ms), acc, gyro)
+
+
+def _wrap_int32(d: int) -> int:
+    """A difference of free-running int32 counters, correct across the wrap."""
+    return (d + 2**31) % 2**32 - 2**31
+
+
+class EncoderTracker:
+    """Joint angles from the two wrapping int32 motor counters (eq. 2.1-2.2).
+
+    The forward joint angle is counted from the first sample (the counters grow without bound
+    as the shell rolls; the offset is absorbed by the filters), the lateral joint angle is
+    absolute: ``(motor1 - motor2) / (2 * 81)`` in joint turns, zero when the pendulum hangs in
+    the box's plane at power-up (the firmware's convention)."""
+
+    def __init__(self) -> None:
+        self._first: tuple[int, int] | None = None
+        self._acc = [0, 0]
+        self._last = (0, 0)
+
+    def update(self, counts1: int, counts2: int) -> tuple[float, float]:
+        """(forward joint angle since the first sample, lateral joint angle), rad."""
+        if self._first is None:
+            self._first = self._last = (counts1, counts2)
+        self._acc[0] += _wrap_int32(counts1 - self._last[0])
+        self._acc[1] += _wrap_int32(counts2 - self._last[1])
+        self._last = (counts1, counts2)
+        forward = 0.5 * (self._acc[0] + self._acc[1]) * _JOINT_PER_COUNT
+        lateral = 0.5 * _wrap_int32(counts1 - counts2) * _JOINT_PER_COUNT
+        return forward, lateral
+
+
+@dataclass
+class BootCalibration:
+    """Offsets of one IMU from the samples of its first ``window_s`` seconds, rover at rest
+    with the pendulum hanging (motors off, as the firmware's own boot calibration assumes): the
+    mean gyro reading is the zero-rate offset (rad/s) and the mean specific force minus 1 g
+    on +z is the accelerometer zero error (m/s^2; the MPU-6050's +-50 mg is 3 deg of tilt)."""
+
+    window_s: float = CALIBRATION_S
+    _t0: float | None = None
+    _n: int = 0
+    _sum_acc: np.ndarray | None = None
+    _sum_gyro: np.ndarray | None = None
+    gyro_bias_rps: np.ndarray | None = None
+    acc_bias_mps2: np.ndarray | None = None
+
+    @property
+    def done(self) -> bool:
+        """True once the window has passed and the offsets are known."""
+        return self.gyro_bias_rps is not None
+
+    def add(self, s: ImuSample) -> bool:
+        """Take one sample; returns ``done``. Samples after the window are ignored."""
+        if self.done:
+            return True
+        if self._t0 is None:
+            self._t0 = 0.0  # the window runs from boot (t = 0), not from the first arrival
+            self._sum_acc, self._sum_gyro = np.zeros(3), np.zeros(3)
+        if s.t_s < self._t0 + self.window_s:
+            self._sum_acc += s.acc_mps2  # type: ignore[operator]
+            self._sum_gyro += s.gyro_rps  # type: ignore[operator]
+            self._n += 1
+            return False
+        if self._n == 0:
+            raise ValueError(
+                "pendulum estimator: no IMU sample in the boot calibration window "
+                f"(first {self.window_s:g} s); start the ground station before the rover boots"
+            )
+        self.gyro_bias_rps = self._sum_gyro / self._n  # type: ignore[operator]
+        self.acc_bias_mps2 = self._sum_acc / self._n - np.array([0.0, 0.0, G0_MPS2])  # type: ignore[operator]
+        return True
+
+    def correct(self, s: ImuSample) -> ImuSample:
+        """The sample with the offsets removed (call once ``done``)."""
+        return ImuSample(s.t_s, s.acc_mps2 - self.acc_bias_mps2, s.gyro_rps - self.gyro_bias_rps)  # type: ignore[operator]
+
+
+def rot_x(a: float) -> np.ndarray:
+    """Rotation matrix about x by ``a`` (rad)."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    """Rotation matrix about y by ``a`` (rad)."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def angles_from_box(pitch: float, roll: float, lateral_joint: float) -> tuple[float, float]:
+    """The truth's (forward, lateral) pendulum angles (rad) from the box's ``pitch`` (forward
+    swing about the shaft), ``roll`` (shaft lean) and the encoders' ``lateral_joint`` angle,
+    all rad: forward = the box's downward axis from the vertical in the forward-vertical plane,
+    lateral = the pendulum's downward axis out of that plane (sim/twin.py)."""
+    cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
+    forward = math.atan2(sp, cr * cp)
+    # left component of the pendulum's downward axis, -(Rx(roll) Ry(-pitch) Rx(q) e_z)_y
+    cq, sq = math.cos(lateral_joint), math.sin(lateral_joint)
+    s_lat = cr * sq + sr * cp * cq
+    return forward, math.asin(max(-1.0, min(1.0, s_lat)))
+
+
+def box_from_up(up: np.ndarray) -> tuple[float, float]:
+    """(pitch, roll) of the box (rad) from world up seen in the box frame (any length > 0)."""
+    n = float(np.linalg.norm(up))
+    ux, uy, uz = up / n
+    return math.atan2(ux, uz), math.asin(max(-1.0, min(1.0, uy)))
+
+
+class PendulumFilter(Protocol):
+    """What every pendulum-angle filter offers: feed samples (SI, sensor frames, uncalibrated:
+    the filter runs its own boot calibration) with their sample time in s, ask for the estimate
+    at any time (it predicts through gaps)."""
+
+    def on_imu_pendulum(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
+        """One pendulum-IMU sample: specific force (m/s^2), angular rate (rad/s)."""
+        ...
+
+    def on_imu_differential(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
+        """One differential-box IMU sample: specific force (m/s^2), angular rate (rad/s)."""
+        ...
+
+    def on_encoders(self, t_s: float, counts1: int, counts2: int) -> None:
+        """One sample of both motor counters (raw int32 counts)."""
+        ...
+
+    def on_message(self, msg: Any) -> None:
+        """A decoded pymavlink message; those the filter does not use are ignored."""
+        ...
+
+    def estimate(self, t_s: float) -> PendulumEstimate | None:
+        """The estimate at ``t_s`` (s); None until the boot calibration is done."""
+        ...
+
+
+class FilterBase:
+    """The shared front end: boot calibration of both IMUs, encoder unwrapping, message
+    dispatch. Subclasses implement ``_pendulum``, ``_differential`` and ``_encoders`` on
+    calibrated samples, and ``estimate``."""
+
+    def __init__(self) -> None:
+        self.cal_pendulum = BootCalibration()
+        self.cal_differential = BootCalibration()
+        self.encoders = EncoderTracker()
+        self.lateral_joint_rad = 0.0
+        self.t_encoders_s: float | None = None
+
+    @property
+    def calibrated(self) -> bool:
+        """True once both IMUs' boot calibration is done."""
+        return self.cal_pendulum.done and self.cal_differential.done
+
+    def on_imu_pendulum(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
+        """One pendulum-IMU sample: specific force (m/s^2), angular rate (rad/s)."""
+        s = ImuSample(t_s, np.asarray(acc_mps2, float), np.asarray(gyro_rps, float))
+        if self.cal_pendulum.add(s) and self.calibrated:
+            self._pendulum(self.cal_pendulum.correct(s))
+
+    def on_imu_differential(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
+        """One differential-box IMU sample: specific force (m/s^2), angular rate (rad/s)."""
+        s = ImuSample(t_s, np.asarray(acc_mps2, float), np.asarray(gyro_rps, float))
+        if self.cal_differential.add(s) and self.calibrated:
+            self._differential(self.cal_differential.correct(s))
+
+    def on_encoders(self, t_s: float, counts1: int, counts2: int) -> None:
+        """One sample of both motor counters (raw int32 counts)."""
+        q_f, q_l = self.encoders.update(int(counts1), int(counts2))
+        self.lateral_joint_rad, self.t_encoders_s = q_l, t_s
+        if self.calibrated:
+            self._encoders(t_s, q_f, q_l)
+
+    def on_message(self, msg: Any) -> None:
+        """A decoded pymavlink message; those the filter does not use are ignored."""
+        kind = msg.get_type()
+        if kind == "SB_IMU_DIFFERENTIAL":
+            s = imu_from_message(msg)
+            self.on_imu_differential(s.t_s, s.acc_mps2, s.gyro_rps)
+        elif kind == "SB_IMU_PENDULUM":
+            s = imu_from_message(msg)
+            self.on_imu_pendulum(s.t_s, s.acc_mps2, s.gyro_rps)
+        elif kind == "SB_ENCODERS":
+            self.on_encoders(sample_time_s(msg.time_boot_ms), msg.motor1, msg.motor2)
+
+    def _pendulum(self, s: ImuSample) -> None:
+        """A calibrated pendulum-IMU sample (default: unused)."""
+
+    def _differential(self, s: ImuSample) -> None:
+        """A calibrated differential-box IMU sample (default: unused)."""
+
+    def _encoders(self, t_s: float, forward_joint: float, lateral_joint: float) -> None:
+        """Joint angles (rad) from the encoders (default: only the lateral one is kept)."""
