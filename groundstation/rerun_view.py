@@ -1,0 +1,541 @@
+"""Rerun telemetry for the ground station: one recording stream, batched columns, a viewer.
+
+``open_view(mode, save_path, recording_id=...)`` decides from the environment: with a display
+(``DISPLAY`` / ``WAYLAND_DISPLAY``) it spawns the native viewer, without one it serves the web
+viewer on 127.0.0.1 and prints the URL; ``save_path`` also writes an ``.rrd``. Either way it
+prints the decision in one line. The returned ``TelemetryView`` takes plain numbers (SI; angles
+in rad unless the name says deg) with the rover's sample time ``t_s`` (s since firmware boot)
+and, where known, the ground receive time ``gcs_s`` (s since 1970)::
+
+    view = open_view("auto", "out/mission.rrd", recording_id=recording_id_for("r1", t0))
+    view.log_pose(t, x, y, heading, pitch, fwd, lat, gcs_s=now)
+    view.log_series(t, gcs_s=now, speed_ref_mps=0.5, speed_mps=0.48, soc_pct=87.0)
+    view.log_event(t, "warn", "link lost", gcs_s=now)
+    view.close()
+
+Samples are buffered and sent with ``send_columns`` (every ``max_batch`` samples, every
+``max_age_s`` of wall time, every ``max_span_s`` of rover time, and on ``close``), so a
+60-minute mission replays in seconds (``bench_rerun_throughput``).
+
+Analytics: in rerun 0.41 the native viewer and the web-viewer server skip analytics when the
+environment variable ``CI`` is set (unless ``FORCE_RERUN_ANALYTICS`` is), and the browser-side
+viewer skips them in notebook mode (``?notebook=true``). The viewer therefore runs as a child
+process (the ``rerun`` CLI from rerun-sdk) with ``CI=1`` and without ``FORCE_RERUN_ANALYTICS``
+in *its* environment, and the printed web URL carries ``notebook=true``; this process's own
+environment is never changed. Nothing is served on other than 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import rerun as rr
+
+from groundstation.rerun_blueprint import (
+    EVENTS_PATH,
+    GCS_TIMELINE,
+    MODES,
+    PENDULUM_BOX_HALF_M,
+    PENDULUM_COM_M,
+    PENDULUM_PATH,
+    ROVER_PATH,
+    ROVER_TIMELINE,
+    SERIES,
+    SERIES_BY_KEY,
+    SHELL_PATH,
+    SHELL_RADIUS_M,
+    PathTrace,
+    ViewDecision,
+    ViewError,
+    build_blueprint,
+    decide_view,
+    flush_due,
+    has_display,
+    quat_pendulum,
+    quat_roll_forward,
+    quat_yaw,
+    recording_id_for,
+    shell_meridians,
+    viewer_env,
+    web_viewer_url,
+)
+
+__all__ = [
+    "MODES",
+    "TelemetryView",
+    "ViewDecision",
+    "ViewError",
+    "ViewerProcess",
+    "decide_view",
+    "has_display",
+    "open_view",
+    "recording_id_for",
+    "viewer_env",
+    "web_viewer_url",
+]
+
+APPLICATION_ID = "spherebench"
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+LEVELS = {
+    "trace": "TRACE",
+    "debug": "DEBUG",
+    "info": "INFO",
+    "warn": "WARN",
+    "warning": "WARN",
+    "error": "ERROR",
+    "critical": "CRITICAL",
+}
+
+
+# --- I/O edge: the viewer child process -----------------------------------------------------
+
+
+def rerun_executable() -> Path:
+    """Path of the ``rerun`` CLI binary shipped in the rerun-sdk wheel."""
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is None or spec.origin is None:
+        raise ViewError("rerun CLI not installed (package rerun_cli); run `uv sync` or use --save")
+    exe = Path(spec.origin).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun")
+    if not exe.exists():
+        raise ViewError(f"rerun viewer binary missing at {exe}; reinstall rerun-sdk or use --save")
+    return exe
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class ViewerProcess:
+    """The ``rerun`` CLI as a child: the native viewer (spawn) or the web-viewer server (web).
+
+    Both host the gRPC proxy our stream connects to, bound to 127.0.0.1. The native viewer is
+    detached and outlives us (the operator closes its window); the web server is stopped on
+    ``close`` since it would otherwise keep two ports open.
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        grpc_port: int | None = None,
+        web_port: int | None = None,
+        extra_env: Mapping[str, str] | None = None,
+        ready_timeout_s: float = 30.0,
+    ) -> None:
+        """Start the child and wait until its gRPC port accepts connections (ports: TCP)."""
+        if kind not in ("spawn", "web"):
+            raise ViewError(f"viewer kind must be spawn or web, got {kind!r}")
+        self.kind = kind
+        self.grpc_port = grpc_port or free_port()
+        self.web_port = (web_port or free_port()) if kind == "web" else None
+        args = [str(rerun_executable()), "--bind", "127.0.0.1", "--port", str(self.grpc_port)]
+        if kind == "web":
+            args += ["--serve-web", "--web-viewer-port", str(self.web_port)]
+        else:
+            args += ["--expect-data-soon", "--hide-welcome-screen"]
+        env = viewer_env(os.environ)
+        env.update(extra_env or {})
+        # the readiness check reads the gRPC server's INFO line
+        env["RUST_LOG"] = ",".join(filter(None, [env.get("RUST_LOG"), "re_grpc_server=info",
+                                                 "re_sdk::web_viewer=info"]))  # fmt: skip
+        self.log: IO[bytes] = tempfile.NamedTemporaryFile(
+            prefix=f"spherebench-rerun-{kind}-", suffix=".log", delete=False
+        )
+        self.proc = subprocess.Popen(
+            args,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            start_new_session=kind == "spawn",
+        )
+        self._wait_ready(ready_timeout_s)
+
+    @property
+    def grpc_url(self) -> str:
+        """The gRPC proxy URL our recording stream connects to."""
+        return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+
+    @property
+    def url(self) -> str | None:
+        """The web viewer's URL (web kind), else None."""
+        return web_viewer_url(self.web_port, self.grpc_port) if self.web_port else None
+
+    def log_text(self) -> str:
+        """What the child wrote to stdout/stderr so far."""
+        return Path(self.log.name).read_text(errors="replace")
+
+    def _ready_markers(self) -> list[str]:
+        marks = [f"Listening for gRPC connections on 127.0.0.1:{self.grpc_port}"]
+        if self.web_port:
+            marks.append(f"Hosting a web-viewer at http://127.0.0.1:{self.web_port}")
+        return marks
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        # Ready = the child says it listens on our ports (a port that merely accepts could be
+        # someone else's) and the port answers.
+        deadline = time.monotonic() + timeout_s
+        while True:
+            code = self.proc.poll()
+            if code is not None:
+                lines = [_ANSI.sub("", ln).strip() for ln in self.log_text().splitlines()]
+                lines = [ln for ln in lines if ln]
+                errors = [ln for ln in lines if ln.startswith("Error")]
+                why = (errors or lines or ["no output"])[-1][:200]
+                self.close()
+                raise ViewError(
+                    f"rerun viewer exited with code {code} ({why}); "
+                    "free the port, or use --save FILE.rrd without a viewer"
+                )
+            text = _ANSI.sub("", self.log_text())
+            if all(m in text for m in self._ready_markers()):
+                try:
+                    with socket.create_connection(("127.0.0.1", self.grpc_port), timeout=0.2):
+                        return
+                except OSError:
+                    pass
+            if time.monotonic() > deadline:
+                self.close(force=True)
+                raise ViewError(
+                    f"rerun viewer did not listen on 127.0.0.1:{self.grpc_port} within "
+                    f"{timeout_s:.0f} s; see {self.log.name} or use --save FILE.rrd"
+                )
+            time.sleep(0.05)
+
+    def close(self, force: bool = False) -> None:
+        """Stop the web server (or, with ``force``, the native viewer too) and drop its log."""
+        if self.proc.poll() is None and (self.kind == "web" or force):
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.log.close()
+        if self.kind == "web" or force:
+            Path(self.log.name).unlink(missing_ok=True)
+
+
+# --- the telemetry view ---------------------------------------------------------------------
+
+
+class _Columns:
+    """Buffered rows of one entity: rover time, gcs time (NaN = unknown) and value columns."""
+
+    def __init__(self, width: int) -> None:
+        self.t: list[float] = []
+        self.g: list[float] = []
+        self.v: list[tuple[float, ...]] = []
+        self.width = width
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t, g = np.asarray(self.t), np.asarray(self.g)
+        v = np.asarray(self.v, dtype=np.float64).reshape(len(self.t), self.width)
+        self.t, self.g, self.v = [], [], []
+        return t, g, v
+
+
+class TelemetryView:
+    """The ground station's Rerun recording: 3D pose, scalar series and an event log.
+
+    One explicit ``rr.RecordingStream`` (application id ``spherebench``, the caller's recording
+    id), two timelines (``rover_time``, ``gcs_time``), the blueprint sent with it. Use
+    ``open_view`` to pick the sinks from the environment; construct directly to force them.
+    """
+
+    def __init__(
+        self,
+        recording_id: str,
+        *,
+        live: str = "none",
+        save_path: str | Path | None = None,
+        max_batch: int = 1024,
+        max_age_s: float = 0.5,
+        max_span_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        viewer: ViewerProcess | None = None,
+        grpc_port: int | None = None,
+        web_port: int | None = None,
+        viewer_extra_env: Mapping[str, str] | None = None,
+    ) -> None:
+        """Open the stream. ``live``: spawn | web | none | memory; batching limits in samples and
+        s (``clock`` gives wall seconds, for the age limit); ports default to free ones."""
+        if live not in ("spawn", "web", "none", "memory"):
+            raise ViewError(f"live sink must be spawn, web, none or memory, got {live!r}")
+        if not recording_id:
+            raise ViewError("rerun recording id is empty; give rover and mission start")
+        self.recording_id = recording_id
+        self.live = live
+        self.save_path = Path(save_path) if save_path is not None else None
+        self.max_batch, self.max_age_s, self.max_span_s = max_batch, max_age_s, max_span_s
+        self._clock = clock
+        self.viewer = viewer
+        self.enabled = live != "none" or self.save_path is not None
+        self._series = {s.key: _Columns(1) for s in SERIES}
+        self._pose = _Columns(6)
+        self._trace = PathTrace()
+        self._segment_time: dict[int, tuple[float, float]] = {}
+        self._buffered = 0
+        self._first_t = math.nan
+        self._last_flush = clock()
+        self._memory: Any = None
+        self._closed = False
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        if not self.enabled:
+            return
+        self.rec.set_log_time_enabled(False)
+        self.rec.set_log_tick_enabled(False)
+        blueprint = build_blueprint()
+        if live in ("spawn", "web") and self.viewer is None:
+            self.viewer = ViewerProcess(live, grpc_port, web_port, viewer_extra_env)
+        sinks: list[Any] = []
+        if self.viewer is not None:
+            sinks.append(rr.GrpcSink(self.viewer.grpc_url))
+        if self.save_path is not None:
+            try:
+                self.save_path.parent.mkdir(parents=True, exist_ok=True)
+                sinks.append(rr.FileSink(self.save_path))
+            except (OSError, ValueError) as exc:
+                self.close()
+                raise ViewError(
+                    f"cannot write {self.save_path}: {exc}; pick another --save"
+                ) from None
+        if live == "memory":
+            self._memory = self.rec.memory_recording()
+        else:
+            self.rec.set_sinks(*sinks, default_blueprint=blueprint)
+        if self.viewer is not None:
+            self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        self._log_static()
+
+    @property
+    def url(self) -> str | None:
+        """The web viewer's URL when serving one, else None."""
+        return self.viewer.url if self.viewer is not None else None
+
+    def _log_static(self) -> None:
+        rec = self.rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        m = shell_meridians(SHELL_RADIUS_M)
+        rec.log(
+            SHELL_PATH,
+            rr.LineStrips3D(m, colors=[(220, 40, 40), (120, 170, 230), (120, 170, 230)]),
+            static=True,
+        )
+        rec.log(
+            f"{PENDULUM_PATH}/rod",
+            rr.LineStrips3D(
+                [[(0.0, 0.0, 0.0), (0.0, 0.0, -PENDULUM_COM_M)]], colors=[(90, 90, 90)]
+            ),
+            static=True,
+        )
+        rec.log(
+            f"{PENDULUM_PATH}/mass",
+            rr.Boxes3D(
+                centers=[(0.0, 0.0, -PENDULUM_COM_M)],
+                half_sizes=[PENDULUM_BOX_HALF_M],
+                colors=[(80, 80, 95)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+        for s in SERIES:
+            rec.log(s.path, rr.SeriesLines(names=s.label, colors=[s.color]), static=True)
+
+    # --- logging API (values in, nothing back) ---
+
+    def _note_time(self, t_s: float) -> None:
+        if math.isnan(self._first_t):
+            self._first_t = t_s
+        self._buffered += 1
+
+    def log_pose(
+        self,
+        t_s: float,
+        x_m: float,
+        y_m: float,
+        heading_rad: float,
+        shell_pitch_rad: float,
+        pendulum_forward_rad: float,
+        pendulum_lateral_rad: float,
+        *,
+        gcs_s: float | None = None,
+    ) -> None:
+        """The rover at rover time ``t_s`` (s): position (m), heading about z, shell roll about
+        the lateral axis (rolled distance / R), pendulum forward and lateral angles (rad)."""
+        if not self.enabled:
+            return
+        g = math.nan if gcs_s is None else float(gcs_s)
+        p = self._pose
+        p.t.append(float(t_s))
+        p.g.append(g)
+        p.v.append((x_m, y_m, heading_rad, shell_pitch_rad, pendulum_forward_rad,
+                    pendulum_lateral_rad))  # fmt: skip
+        if self._trace.add(float(x_m), float(y_m)):
+            self._segment_time[len(self._trace.segments) - 1] = (float(t_s), g)
+        self._note_time(t_s)
+        self._maybe_flush(t_s)
+
+    def log_series(self, t_s: float, *, gcs_s: float | None = None, **values: float | None) -> None:
+        """Scalar samples at rover time ``t_s`` (s), by name (see ``rerun_blueprint.SERIES``:
+        speed_ref_mps, speed_mps, lateral_ref_deg, lateral_deg, lateral_est_deg, forward_deg,
+        forward_est_deg, current1_a, current2_a, pack_v, soc_pct, remaining_min,
+        link_quality_pct). None or NaN values are skipped."""
+        if not self.enabled:
+            return
+        g = math.nan if gcs_s is None else float(gcs_s)
+        for key, value in values.items():
+            col = self._series.get(key)
+            if col is None:
+                raise ViewError(
+                    f"unknown telemetry series {key!r}; known: {', '.join(SERIES_BY_KEY)}"
+                )
+            if value is None or not math.isfinite(value):
+                continue
+            col.t.append(float(t_s))
+            col.g.append(g)
+            col.v.append((float(value),))
+            self._note_time(t_s)
+        self._maybe_flush(t_s)
+
+    def log_event(self, t_s: float, level: str, text: str, *, gcs_s: float | None = None) -> None:
+        """A line in the event log at rover time ``t_s`` (s); ``level``: trace | debug | info |
+        warn | error | critical. Sent at once (events are rare)."""
+        lvl = LEVELS.get(level.lower())
+        if lvl is None:
+            raise ViewError(f"event level must be one of {', '.join(LEVELS)}, got {level!r}")
+        if not self.enabled:
+            return
+        self._set_time(float(t_s), gcs_s)
+        self.rec.log(EVENTS_PATH, rr.TextLog(text, level=lvl))
+
+    def _set_time(self, t_s: float, gcs_s: float | None) -> None:
+        self.rec.set_time(ROVER_TIMELINE, duration=t_s)
+        if gcs_s is None:
+            self.rec.disable_timeline(GCS_TIMELINE)
+        else:
+            self.rec.set_time(GCS_TIMELINE, timestamp=float(gcs_s))
+
+    # --- batching ---
+
+    def _maybe_flush(self, t_s: float) -> None:
+        span = t_s - self._first_t if math.isfinite(self._first_t) else 0.0
+        age = self._clock() - self._last_flush
+        if flush_due(self._buffered, age, span, self.max_batch, self.max_age_s, self.max_span_s):
+            self.flush()
+
+    def _send(
+        self, path: str, t: np.ndarray, g: np.ndarray, columns: Callable[[np.ndarray], Any]
+    ) -> None:
+        known = np.isfinite(g)
+        for mask in (known, ~known):
+            if not mask.any():
+                continue
+            idx = [rr.TimeColumn(ROVER_TIMELINE, duration=t[mask])]
+            if mask is known:
+                idx.append(rr.TimeColumn(GCS_TIMELINE, timestamp=g[mask]))
+            self.rec.send_columns(path, indexes=idx, columns=columns(mask))
+
+    def flush(self) -> None:
+        """Send everything buffered now (the stream's own batcher then writes it out)."""
+        if not self.enabled or self._closed:
+            return
+        for s in SERIES:
+            col = self._series[s.key]
+            if len(col):
+                t, g, v = col.take()
+                self._send(s.path, t, g, lambda m, v=v: rr.Scalars.columns(scalars=v[m, 0]))
+        if len(self._pose):
+            t, g, v = self._pose.take()
+            x, y, head, pitch, fwd, lat = v.T
+            xyz = np.stack([x, y, np.full_like(x, SHELL_RADIUS_M)], axis=-1)
+            q_yaw, q_roll, q_pend = (
+                quat_yaw(head),
+                quat_roll_forward(pitch),
+                quat_pendulum(fwd, lat),
+            )
+            self._send(
+                ROVER_PATH,
+                t,
+                g,
+                lambda m: rr.Transform3D.columns(translation=xyz[m], quaternion=q_yaw[m]),
+            )
+            self._send(SHELL_PATH, t, g, lambda m: rr.Transform3D.columns(quaternion=q_roll[m]))
+            self._send(PENDULUM_PATH, t, g,
+                       lambda m: rr.Transform3D.columns(quaternion=q_pend[m]))  # fmt: skip
+        for i, pts in self._trace.take_dirty():
+            ts, gs = self._segment_time[i]
+            self._set_time(ts, None if math.isnan(gs) else gs)
+            strip = np.column_stack([pts, np.zeros(len(pts))])
+            self.rec.log(
+                PathTrace.segment_path(i), rr.LineStrips3D([strip], colors=[(240, 160, 0)])
+            )
+        self._buffered = 0
+        self._first_t = math.nan
+        self._last_flush = self._clock()
+
+    def memory_bytes(self) -> bytes:
+        """The recording so far as .rrd bytes (``memory`` sink only)."""
+        if self._memory is None:
+            raise ViewError("memory_bytes() needs a view opened with live='memory'")
+        self.flush()
+        self.rec.flush()
+        return bytes(self._memory.drain_as_bytes())
+
+    def close(self) -> None:
+        """Flush and finalize the sinks (the .rrd footer), stop a served web viewer."""
+        if self._closed:
+            return
+        if self.enabled:
+            self.flush()
+            self.rec.flush()
+            if self._memory is None:
+                self.rec.disconnect()
+        self._closed = True
+        if self.viewer is not None:
+            self.viewer.close()
+
+    def __enter__(self) -> TelemetryView:
+        """Context manager: ``close`` on exit."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close the view."""
+        self.close()
+
+
+def open_view(
+    mode: str = "auto",
+    save_path: str | Path | None = None,
+    *,
+    recording_id: str,
+    env: Mapping[str, str] | None = None,
+    out: IO[str] | None = None,
+    **kwargs: Any,
+) -> TelemetryView:
+    """Decide the sinks from ``mode`` and the environment, print the decision (and the web URL)
+    as one line each on ``out`` (stderr by default), and open the view."""
+    decision = decide_view(mode, os.environ if env is None else env, save_path)
+    stream = sys.stderr if out is None else out
+    view = TelemetryView(recording_id, live=decision.live, save_path=decision.save_path, **kwargs)
+    print(decision.line, file=stream)
+    if view.url:
+        print(f"rerun: web viewer at {view.url}", file=stream)
+    return view
