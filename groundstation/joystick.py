@@ -94,12 +94,13 @@ class JoystickInput:
         js = self._pg.joystick.Joystick(index)
         js.init()
         m = self.mapping
-        if js.get_numaxes() <= m.max_axis or js.get_numbuttons() <= m.max_button:
+        n_axes, n_buttons = js.get_numaxes(), js.get_numbuttons()
+        if n_axes <= m.max_axis or n_buttons <= m.max_button:
             name = js.get_name()
             js.quit()
             raise InputError(
-                f"joystick {index} ({name}) has {js.get_numaxes()} axes and "
-                f"{js.get_numbuttons()} buttons, mapping {m.origin} uses axis {m.max_axis} and "
+                f"joystick {index} ({name}) has {n_axes} axes and "
+                f"{n_buttons} buttons, mapping {m.origin} uses axis {m.max_axis} and "
                 f"button {m.max_button}: give a mapping for this device (--mapping FILE)"
             )
         self._js = js

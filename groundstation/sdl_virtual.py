@@ -69,6 +69,8 @@ def bundled_sdl() -> ctypes.CDLL:
     lib.SDL_JoystickGetDeviceInstanceID.argtypes = [ctypes.c_int]
     lib.SDL_JoystickGetDeviceInstanceID.restype = ctypes.c_int32
     lib.SDL_NumJoysticks.restype = ctypes.c_int
+    lib.SDL_JoystickUpdate.argtypes = []
+    lib.SDL_JoystickUpdate.restype = None
     lib.SDL_JoystickSetVirtualAxis.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int16]
     lib.SDL_JoystickSetVirtualAxis.restype = ctypes.c_int
     lib.SDL_JoystickSetVirtualButton.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint8]
