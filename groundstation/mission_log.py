@@ -467,12 +467,15 @@ class MissionLog:
 def install_pymavlink_dialect() -> Any:
     """Make ``mavutil.mavlink_connection(..., dialect="spherebench")`` (and mavlogdump.py's
     ``--dialect spherebench``) use protocol/_generated/spherebench.py, in this process only
-    (nothing is written into pymavlink's folder). Needs MAVLINK20 set before mavutil is
-    imported. Returns the dialect module."""
+    (nothing is written into pymavlink's folder; registered for both of mavutil's dialect
+    packages, v10 and v20, since which one it imports depends on MAVLINK20). Returns the
+    dialect module."""
+    import pymavlink.dialects.v10 as v10
     import pymavlink.dialects.v20 as v20
 
     from protocol._generated import spherebench
 
-    sys.modules["pymavlink.dialects.v20.spherebench"] = spherebench
-    v20.spherebench = spherebench  # type: ignore[attr-defined]
+    for pkg in (v10, v20):
+        sys.modules[f"{pkg.__name__}.spherebench"] = spherebench
+        pkg.spherebench = spherebench  # type: ignore[attr-defined]
     return spherebench
