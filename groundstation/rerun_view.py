@@ -230,6 +230,11 @@ class ViewerProcess:
             Path(self.log.name).unlink(missing_ok=True)
 
 
+def _ns(seconds: Any) -> np.ndarray:
+    # Rounded, not truncated: 8.04 s must be 8_040_000_000 ns, not ..._999.
+    return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+
+
 # --- the telemetry view ---------------------------------------------------------------------
 
 
@@ -427,11 +432,11 @@ class TelemetryView:
         self.rec.log(EVENTS_PATH, rr.TextLog(text, level=lvl))
 
     def _set_time(self, t_s: float, gcs_s: float | None) -> None:
-        self.rec.set_time(ROVER_TIMELINE, duration=t_s)
+        self.rec.set_time(ROVER_TIMELINE, duration=_ns(t_s).astype("timedelta64[ns]"))
         if gcs_s is None:
             self.rec.disable_timeline(GCS_TIMELINE)
         else:
-            self.rec.set_time(GCS_TIMELINE, timestamp=float(gcs_s))
+            self.rec.set_time(GCS_TIMELINE, timestamp=_ns(gcs_s).astype("datetime64[ns]"))
 
     # --- batching ---
 
@@ -448,9 +453,11 @@ class TelemetryView:
         for mask in (known, ~known):
             if not mask.any():
                 continue
-            idx = [rr.TimeColumn(ROVER_TIMELINE, duration=t[mask])]
+            idx = [rr.TimeColumn(ROVER_TIMELINE, duration=_ns(t[mask]).astype("timedelta64[ns]"))]
             if mask is known:
-                idx.append(rr.TimeColumn(GCS_TIMELINE, timestamp=g[mask]))
+                idx.append(
+                    rr.TimeColumn(GCS_TIMELINE, timestamp=_ns(g[mask]).astype("datetime64[ns]"))
+                )
             self.rec.send_columns(path, indexes=idx, columns=columns(mask))
 
     def flush(self) -> None:
