@@ -11,26 +11,38 @@ with ``I`` in A (+ = discharge), ``V`` in V, ``C`` in Ah. The EKF state is ``[So
 the measurement is the pack voltage. The current is an input (measured, so its noise enters the
 process noise).
 
+Input: what the ground station receives, one SB_MOTORS message per sample (10 Hz):
+``pack_voltage`` in mV and ``pack_current`` in cA as the firmware scaled its 10-bit ADC codes,
+timed by ``time_boot_ms`` (:meth:`BatteryEstimator.on_message`, or :meth:`BatteryEstimator.update`
+with SI values). The voltage is multiplied by ``voltage_scale``, the divider calibration of
+:mod:`estimator.battery_calibration` (one reference voltmeter reading at rest).
+
 Start-up: the estimator is not told the initial SoC. For the first ``rest_s`` seconds of valid
 samples the pack is assumed at rest (the firmware calibrates its gyros with the motors off): the
 mean measured current over that window is taken as the current sensor's zero offset and removed
 from every later sample, and the mean voltage is mapped through the inverse OCV curve to the
-initial SoC, with a large initial variance (``initial_soc_sigma``).
+initial SoC, with a large initial variance (``initial_soc_sigma``). That reading is also the
+first rest point of the capacity learner (:mod:`estimator.battery_capacity`): after a later
+rest with an SoC swing of at least 15 %, the charge counted in between over the OCV SoC change
+refines ``capacity_ah`` (the prior, x0.95..1.05 off the truth) for the rest of the session.
 
-Remaining time (s) = (SoC - ``empty_soc``) * 3600 C / I, at the low-pass-filtered present draw
-(time constant ``draw_tau_s``) and at the nominal mission current of thesis section 3.6
-(:func:`nominal_current_a`). Low / critical warnings rise when the SoC estimate has been below
-the level for ``debounce_s`` seconds and clear when it has been at or above it as long.
+Remaining time (s) = (SoC - ``empty_soc``) * 3600 C / I (C the capacity in use), at the
+low-pass-filtered present draw (time constant ``draw_tau_s``) and at the nominal mission
+current of thesis section 3.6 (:func:`nominal_current_a`). Low / critical warnings rise when
+the SoC estimate has been below the level for ``debounce_s`` seconds and clear when it has
+been at or above it as long.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from estimator import energy
+from estimator.battery_capacity import CapacityLearner, CapacityParams
 from sim.battery import PackParams
 
 _S_PER_H = 3600.0
@@ -54,7 +66,8 @@ class EstimatorParams:
     start-up rest window), ``voltage_scale`` (true / measured volts: the divider calibration,
     1 = nominal scaling), ``initial_soc_sigma`` (SoC), ``voltage_sigma_v`` (V, measurement
     noise plus model error per sample), ``current_sigma_a`` (A, current noise per sample),
-    ``soc_walk`` (SoC per sqrt(s)), ``v_rc_walk`` (V per sqrt(s)).
+    ``soc_walk`` (SoC per sqrt(s)), ``v_rc_walk`` (V per sqrt(s)), ``learn_capacity``
+    (refine ``capacity_ah`` between rest periods, :mod:`estimator.battery_capacity`).
     """
 
     capacity_ah: float
@@ -69,13 +82,14 @@ class EstimatorParams:
     debounce_s: float = 10.0
     draw_tau_s: float = 60.0
     nominal_current_a: float = field(default_factory=nominal_current_a)
-    rest_s: float = 0.5
+    rest_s: float = 0.9
     voltage_scale: float = 1.0
     initial_soc_sigma: float = 0.3
     voltage_sigma_v: float = 0.15
     current_sigma_a: float = 0.1
     soc_walk: float = 2e-5
     v_rc_walk: float = 2e-3
+    learn_capacity: bool = True
 
     def __post_init__(self) -> None:
         """Validate the fields that would make the filter meaningless; raise ValueError."""
@@ -139,6 +153,7 @@ class BatteryEstimate:
     soc_sigma: float  # EKF SoC standard deviation, 0..1
     soc_coulomb: float  # coulomb-counted SoC from the start-up OCV estimate, 0..1
     v_rc: float  # EKF RC-pair voltage, V
+    capacity_ah: float  # capacity in use (prior, refined between rests), Ah
     charge_used_ah: float  # coulomb counter since start-up, Ah (+ = discharged)
     draw_a: float  # low-pass-filtered present draw, A
     remaining_s: float  # at the present draw, s (inf when not discharging)
@@ -169,6 +184,7 @@ class BatteryEstimator:
         self._draw = 0.0
         self._low = Debounce(params.debounce_s)
         self._critical = Debounce(params.debounce_s)
+        self.capacity = CapacityLearner(CapacityParams(prior_ah=params.capacity_ah))
         self.last: BatteryEstimate | None = None
 
     def ocv(self, soc: float) -> float:
@@ -186,6 +202,16 @@ class BatteryEstimator:
         """SoC (0..1) whose OCV is ``volts`` (V), clamped to the table."""
         return float(np.interp(volts, self._v_tab, self._soc_tab))
 
+    def on_message(self, msg: Any) -> BatteryEstimate | None:
+        """Feed one decoded pymavlink message: SB_MOTORS (``time_boot_ms`` ms,
+        ``pack_voltage`` mV, ``pack_current`` cA) updates the estimate; any other type is
+        ignored. Returns the latest estimate (None before the start-up window ends)."""
+        if msg.get_type() != "SB_MOTORS":
+            return self.last
+        return self.update(
+            msg.time_boot_ms / 1000.0, msg.pack_voltage / 1000.0, msg.pack_current / 100.0
+        )
+
     def update(self, now: float, voltage_v: float, current_a: float) -> BatteryEstimate | None:
         """Feed one measurement: ``now`` (s), pack voltage (V) and current (A, + = discharge)
         as the firmware's ADC scaled them. Samples with a voltage <= 1 V (no ADC sample yet)
@@ -200,11 +226,18 @@ class BatteryEstimator:
             if now - self._t0 >= self.p.rest_s - 1e-9:
                 self._start(now)
             return None
+        if self._t_last is not None and now < self._t_last:
+            return self.last  # out of order (a late duplicate): already accounted for
         i = current_a - self.current_offset_a
-        dt = max(0.0, now - (self._t_last if self._t_last is not None else now))
+        dt = now - (self._t_last if self._t_last is not None else now)
         self._t_last = now
         self._predict(i, dt)
         self._correct(v, i)
+        if self.p.learn_capacity:
+            # not + v_rc: the EKF's v_rc absorbs its own SoC error; after relax_s (4 tau) the
+            # true one is below 2 % of its loaded value
+            ocv_v = v + i * self.p.r0_ohm
+            self.capacity.update(now, ocv_v, i, self._charge_ah, self.soc_from_ocv)
         return self._output(now, i, dt)
 
     def _start(self, now: float) -> None:
@@ -212,6 +245,7 @@ class BatteryEstimator:
         self.current_offset_a = float(rest[:, 1].mean())
         soc0 = self.soc_from_ocv(float(rest[:, 0].mean()))
         self._soc0 = soc0
+        self.capacity.anchor(soc0, 0.0)
         self.x = np.array([soc0, 0.0])
         self.P = np.diag([self.p.initial_soc_sigma**2, 0.05**2])
         self.ready = True
@@ -220,7 +254,7 @@ class BatteryEstimator:
     def _predict(self, i: float, dt: float) -> None:
         p = self.p
         a = math.exp(-dt / self._tau) if self._tau > 0.0 else 0.0
-        k = dt / (_S_PER_H * p.capacity_ah)
+        k = dt / (_S_PER_H * self.capacity.capacity_ah)
         self._charge_ah += i * dt / _S_PER_H
         self.x[0] -= i * k
         self.x[1] = self.x[1] * a + i * p.r1_ohm * (1.0 - a)
@@ -251,13 +285,15 @@ class BatteryEstimator:
         alpha = 1.0 - math.exp(-dt / p.draw_tau_s)
         self._draw += alpha * (i - self._draw)
         soc = float(self.x[0])
-        usable_s = max(0.0, soc - p.empty_soc) * p.capacity_ah * _S_PER_H
+        cap = self.capacity.capacity_ah
+        usable_s = max(0.0, soc - p.empty_soc) * cap * _S_PER_H
         est = BatteryEstimate(
             t=now,
             soc=soc,
             soc_sigma=math.sqrt(max(0.0, float(self.P[0, 0]))),
-            soc_coulomb=self._soc0 - self._charge_ah / p.capacity_ah,
+            soc_coulomb=self._soc0 - self._charge_ah / cap,
             v_rc=float(self.x[1]),
+            capacity_ah=cap,
             charge_used_ah=self._charge_ah,
             draw_a=self._draw,
             remaining_s=usable_s / self._draw if self._draw > 1e-6 else math.inf,

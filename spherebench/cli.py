@@ -9,7 +9,7 @@ spherebench targets [--seed N] [--json] [--plot DIR]
 spherebench record-tlog --scenario NAME|FILE --out FILE.tlog [--duration S] [--start-unix S]
 spherebench bench bridge [--seconds S] [--json]
 spherebench energy [--json]
-spherebench bench battery [--scenario FILE.toml] [--json]
+spherebench bench battery [--scenario FILE.toml] [--calibration FILE.toml] [--json]
 spherebench twin --rover R [--scenario NAME|FILE] [--rate X] [--listen EP] [--connect EP]
 spherebench bridge --rover R --endpoint twin|serial:PORT[@BAUD]|replay:FILE.tlog[@SPEED]
 """
@@ -139,7 +139,7 @@ def cmd_bench_battery(args: argparse.Namespace) -> int:
     from spherebench.bench_battery import bench_battery, format_battery
 
     try:
-        report = bench_battery(args.scenario)
+        report = bench_battery(args.scenario, calibration=args.calibration)
     except (ValueError, FileNotFoundError) as exc:
         raise ScenarioError(str(exc)) from None
     print(json.dumps(finite_json(report), indent=2) if args.json else format_battery(report))
@@ -302,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     bbat = bsub.add_parser("battery", help="battery estimator against the twin on a mission")
     bbat.add_argument(
         "--scenario", default="battery_mission_60min", help="closed-loop scenario file or name"
+    )
+    bbat.add_argument(
+        "--calibration", help="divider calibration TOML (default: simulate the voltmeter reading)"
     )
     bbat.add_argument("--json", action="store_true")
     bbat.set_defaults(func=cmd_bench_battery)

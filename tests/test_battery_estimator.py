@@ -1,17 +1,22 @@
-"""Battery estimator (estimator/battery.py) and its bench (spherebench/bench_battery.py)."""
+"""Battery estimator (estimator/battery.py), its capacity learner and divider calibration."""
 
 from __future__ import annotations
 
-import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from estimator.battery import BatteryEstimator, Debounce, EstimatorParams, nominal_current_a
+from estimator.battery_calibration import (
+    CalibrationError,
+    calibrate,
+    format_calibration,
+    parse_calibration,
+)
 from estimator.energy import budget
+from protocol.codec import MavCodec, dialect
 from sim.battery import BatteryPack, PackParams
-from sim.scenario import load_scenario
-from spherebench.bench_battery import bench_battery
 
 PACK = PackParams()
 
@@ -99,16 +104,107 @@ def test_low_and_critical_warnings_follow_the_soc_with_debounce() -> None:
     assert e is not None and e.low and not e.critical
 
 
-def test_bench_on_a_short_mission() -> None:
-    sc = load_scenario("battery_mission_60min")
-    sc = dataclasses.replace(
-        sc, duration=150.0, initial=dataclasses.replace(sc.initial, soc=0.5015)
-    )
-    r = bench_battery(sc, capacity_factor=1.05, r0_factor=0.8)
-    assert r["soc_true"]["end"] < 0.5 < r["soc_true"]["start"]
-    assert r["soc_error_max_pct"] is not None and r["soc_error_max_pct"] <= 2.0
-    rem = r["remaining_at_50pct"]
-    assert rem["t_s"] is not None
-    # R_true = SoC * C * 3600 / I_f at the crossing; the estimate's capacity is 5 % high
-    assert rem["true_min"] == pytest.approx(0.5 * PACK.capacity_ah * 60.0 / rem["draw_a"], rel=2e-3)
-    assert r["remaining_error_min_at_50pct"] == pytest.approx(abs(rem["est_min"] - rem["true_min"]))
+def _sb_motors(time_ms: int, mv: int, ca: int) -> dialect.MAVLink_message:
+    """An SB_MOTORS message as the ground station gets it: encoded and decoded by the codec."""
+    msg = dialect.MAVLink_sb_motors_message(time_ms, 0, 0, 32767, 32767, mv, ca, 2)
+    (out,) = MavCodec().feed(MavCodec().encode(msg))
+    return out
+
+
+def test_on_message_takes_sb_motors_in_mv_and_ca_timed_by_time_boot_ms() -> None:
+    p = EstimatorParams.from_pack(PACK)
+    by_msg, by_si = BatteryEstimator(p), BatteryEstimator(p)
+    hb = dialect.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3)
+    for k in range(40):
+        mv, ca = 30400 - 20 * k, 150 * (k > 12)
+        e_msg = by_msg.on_message(_sb_motors(100 * k, mv, ca))
+        assert by_msg.on_message(hb) is e_msg  # other messages leave it as it was
+        e_si = by_si.update(100 * k / 1000.0, mv / 1000.0, ca / 100.0)
+    assert e_msg == e_si
+    assert e_msg is not None and e_msg.t == pytest.approx(3.9)
+
+
+def test_out_of_order_sample_is_ignored() -> None:
+    est = BatteryEstimator(EstimatorParams.from_pack(PACK))
+    t0 = _feed_rest(est, 30.0)
+    e1 = est.update(t0 + 1.0, 29.5, 5.0)
+    assert est.update(t0 + 0.5, 29.5, 5.0) is e1
+
+
+def test_calibration_gain_is_reference_over_mean_telemetry_and_round_trips() -> None:
+    cal = calibrate(30.12, [29.80, 29.84, 29.82], "DMM")
+    assert cal.samples == 3
+    assert cal.gain == pytest.approx(30.12 / 29.82)
+    assert parse_calibration(format_calibration(cal), "cal.toml") == cal
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("reference_v = 30.0\ntelemetered_v = 25.0\n", "outside"),
+        ("reference_v = 30.0\n", "missing telemetered_v"),
+        ('reference_v = "30"\ntelemetered_v = 30.0\n', "must be a number"),
+        ("reference_v = 30.0\ntelemetered_v = 30.0\ngain = 1.0\n", "unknown key 'gain'"),
+        ("reference_v = = 3", "not valid TOML"),
+    ],
+)
+def test_bad_calibration_file_is_one_line_naming_the_problem(text: str, words: str) -> None:
+    with pytest.raises(CalibrationError) as exc:
+        parse_calibration(text, "cal.toml")
+    msg = str(exc.value)
+    assert msg.startswith("cal.toml: ") and words in msg and "\n" not in msg
+
+
+def test_divider_error_shifts_the_start_soc_by_the_ocv_slope() -> None:
+    """A divider reading 0.5 % high: calibrated, the start-up SoC is exact; uncalibrated, it is
+    off by 0.5 % of the voltage over dOCV/dSoC of the 0.5..0.6 segment (closed form)."""
+    soc, e = 0.52, 0.005
+    v_true = BatteryPack(PACK, soc=soc).ocv()
+    slope = (PACK.ocv_cell_v[7] - PACK.ocv_cell_v[6]) * PACK.cells_series / 0.1  # V per SoC
+    raw = EstimatorParams.from_pack(PACK)
+    cal = calibrate(v_true, [v_true * (1.0 + e)] * 5)
+    good = BatteryEstimator(EstimatorParams.from_pack(PACK, voltage_scale=cal.gain))
+    bad = BatteryEstimator(raw)
+    _feed_rest(good, v_true * (1.0 + e))
+    _feed_rest(bad, v_true * (1.0 + e))
+    assert good.x[0] == pytest.approx(soc, abs=1e-9)
+    assert bad.x[0] - soc == pytest.approx(e * v_true / slope, rel=1e-6)
+
+
+def _discharge_and_rest(capacity_factor: float, amps: float, seconds: float) -> BatteryEstimator:
+    """The estimator on a BatteryPack truth from SoC 0.95: a start-up rest, ``amps`` in a
+    40 s on / 20 s off square wave for ``seconds``, then 200 s at rest; the voltage quantised
+    to the 39 mV of the 10-bit ADC behind the 1/8 divider, noise 20 mV, current offset 0.1 A."""
+    rng = np.random.default_rng(7)
+    truth = BatteryPack(PACK, soc=0.95)
+    est = BatteryEstimator(EstimatorParams.from_pack(PACK, capacity_factor, 1.2))
+    lsb = 5.0 / 1023 / 0.125
+    t, dt = _feed_rest(est, truth.ocv(), 0.1), 0.1
+    n_on = round(seconds / dt)
+    for k in range(n_on + round(200.0 / dt)):
+        i = amps if k < n_on and (k * dt) % 60.0 < 40.0 else 0.0
+        v = truth.step(i, dt)
+        t += dt
+        est.update(t, lsb * round((v + rng.normal(0.0, 0.02)) / lsb), i + 0.1 + rng.normal(0, 0.04))
+    return est
+
+
+@pytest.mark.parametrize("capacity_factor", [0.95, 1.05])
+def test_capacity_is_learned_from_a_wide_swing_between_rests(capacity_factor: float) -> None:
+    est = _discharge_and_rest(capacity_factor, 8.0, 2400.0)  # 0.95 -> ~0.59
+    measured = est.capacity.measured_ah
+    assert measured is not None and measured == pytest.approx(PACK.capacity_ah, rel=0.01)
+    e = est.last
+    assert e is not None and e.capacity_ah == est.capacity.capacity_ah
+    # fused with the 5 % prior: at least halfway from the prior to the truth
+    prior_err = abs(capacity_factor - 1.0) * PACK.capacity_ah
+    assert abs(e.capacity_ah - PACK.capacity_ah) < 0.5 * prior_err
+    usable = e.soc * e.capacity_ah * 3600.0
+    assert e.remaining_nominal_s == pytest.approx(usable / nominal_current_a())
+
+
+def test_capacity_stays_at_the_prior_when_the_swing_is_small() -> None:
+    est = _discharge_and_rest(0.95, 3.0, 600.0)  # ~ 0.95 -> 0.91: below the 15 % swing
+    assert est.capacity.measured_ah is None
+    assert est.capacity.capacity_ah == pytest.approx(0.95 * PACK.capacity_ah)
+    assert est.last is not None and math.isfinite(est.last.soc)

@@ -1,0 +1,127 @@
+"""``spherebench bench battery`` (spherebench/bench_battery.py) on a short twin mission."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from estimator.battery import nominal_current_a
+from estimator.battery_calibration import calibrate, format_calibration
+from sim.battery import PackParams
+from sim.scenario import Scenario, load_scenario
+from spherebench.bench_battery import (
+    TARGET_REMAINING_ERROR_MIN,
+    TARGET_SOC_ERROR_PCT,
+    VOLTMETER_ACCURACY,
+    VOLTMETER_DIGIT_V,
+    bench_battery,
+)
+from spherebench.cli import main
+
+PACK = PackParams()
+DURATION_S = 150.0
+START_SOC = 0.5015  # crosses 50 % after ~70 s at the mission's ~0.7 A
+
+
+def _short() -> Scenario:
+    sc = load_scenario("battery_mission_60min")
+    return dataclasses.replace(
+        sc, duration=DURATION_S, initial=dataclasses.replace(sc.initial, soc=START_SOC)
+    )
+
+
+@pytest.fixture(scope="module", params=[0.95, 1.05], ids=["capacity-5pct", "capacity+5pct"])
+def report(request: pytest.FixtureRequest) -> dict[str, Any]:
+    return bench_battery(_short(), capacity_factor=request.param, r0_factor=1.2)
+
+
+def test_estimator_is_fed_the_sb_motors_telemetry_at_10_hz(report: dict[str, Any]) -> None:
+    tele = report["telemetry"]
+    assert tele["rate_hz"] == pytest.approx(10.0, rel=1e-6)
+    assert abs(tele["sb_motors"] - 10 * DURATION_S) <= 2
+    assert tele["frames_ok"] > tele["sb_motors"]  # the codec saw the whole downlink
+    # the counted charge from the quantised telemetry against the twin's own counter
+    q = report["charge_used_ah"]
+    assert q["estimate"] == pytest.approx(q["true"], abs=0.002)
+
+
+def test_short_mission_meets_the_issue_targets(report: dict[str, Any]) -> None:
+    assert report["soc_true"]["end"] < 0.5 < report["soc_true"]["start"]
+    assert report["soc_error_max_pct"] <= TARGET_SOC_ERROR_PCT
+    assert report["remaining_error_min_at_50pct"] <= TARGET_REMAINING_ERROR_MIN
+
+
+def test_remaining_truth_is_the_time_to_empty_at_the_same_current(report: dict[str, Any]) -> None:
+    rem = report["remaining_at_50pct"]
+    assert rem["soc_true"] == pytest.approx(0.5, abs=1e-4)
+    full_min = PACK.capacity_ah * 60.0  # A min of the whole pack
+    assert rem["nominal_true_min"] == pytest.approx(0.5 * full_min / nominal_current_a(), rel=3e-4)
+    assert rem["present_true_min"] == pytest.approx(0.5 * full_min / rem["draw_a"], rel=3e-4)
+    assert report["remaining_error_min_at_50pct"] == pytest.approx(
+        abs(rem["nominal_est_min"] - rem["nominal_true_min"])
+    )
+    assert report["remaining_error_min_at_50pct_present_draw"] == pytest.approx(
+        abs(rem["present_est_min"] - rem["present_true_min"])
+    )
+
+
+def test_simulated_calibration_is_as_good_as_the_voltmeter(report: dict[str, Any]) -> None:
+    cal = report["calibration"]
+    assert cal["source"] == "simulated voltmeter reading" and cal["samples"] >= 5
+    # accuracy + 2 digits + rounding to 10 mV, plus the telemetry mean's noise (< 0.05 %)
+    bound = 100.0 * (VOLTMETER_ACCURACY + 2.5 * VOLTMETER_DIGIT_V / cal["reference_v"]) + 0.05
+    assert abs(cal["gain_error_pct"]) <= bound
+    # and it is what takes the SoC error from several percent to within the target
+    assert report["soc_error_max_pct_uncalibrated_divider"] > TARGET_SOC_ERROR_PCT
+
+
+def _short_toml(tmp_path: Path) -> Path:
+    sc = _short()
+    rows = [list(r) for r in sc.drive.reference if r[0] < DURATION_S]
+    path = tmp_path / "short.toml"
+    path.write_text(
+        f'name = "battery_short"\nduration = {DURATION_S}\nseed = {sc.seed}\n'
+        f"[initial]\nsoc = {START_SOC}\n[physics]\ntimestep = 0.002\n"
+        f'[radio]\nmodel = "ideal"\n[trace]\nperiod = 0.1\n'
+        f'[drive]\nmode = "closed-loop"\nreference = {rows}\n'
+    )
+    return path
+
+
+def test_wrong_calibration_file_shows_in_the_soc_error(tmp_path: Path, capsys) -> None:
+    """A reading 1 % high (e.g. taken from the wrong pack): the SoC starts several percent high
+    (1 % of ~30.2 V over the OCV slope, 4-5.6 V per unit SoC here) and the bench exits 1."""
+    good = bench_battery(_short())["calibration"]
+    wrong = calibrate(good["reference_v"] * 1.01, [good["telemetered_v"]], "wrong")
+    cal = tmp_path / "cal.toml"
+    cal.write_text(format_calibration(wrong))
+    scen = _short_toml(tmp_path)
+    assert (
+        main(["bench", "battery", "--scenario", str(scen), "--calibration", str(cal), "--json"])
+        == 1
+    )
+    r = json.loads(capsys.readouterr().out)
+    assert r["calibration"]["source"] == "file"
+    assert r["calibration"]["gain_error_pct"] == pytest.approx(
+        1.0 + good["gain_error_pct"], abs=0.02
+    )
+    assert r["soc_error_max_pct"] > 0.01 * 30.0 / 5.6 * 100.0 * 0.8  # >= ~4.3 %
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [(None, "cannot read the calibration file"), ("reference_v = 30\n", "missing telemetered_v")],
+)
+def test_bad_calibration_file_is_one_line_and_exit_2(
+    tmp_path: Path, capsys, content: str | None, words: str
+) -> None:
+    cal = tmp_path / "cal.toml"
+    if content is not None:
+        cal.write_text(content)
+    assert main(["bench", "battery", "--calibration", str(cal)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(cal) in err[0] and words in err[0]
