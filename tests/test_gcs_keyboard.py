@@ -1,0 +1,145 @@
+"""The terminal keyboard source, through a real pseudo-terminal pair (os.openpty): key bytes
+written on the master side arrive at KeyboardInput on the slave side."""
+
+from __future__ import annotations
+
+import os
+import select
+import termios
+
+import pytest
+
+from groundstation.keyboard import (
+    LATERAL_STEP_DEG,
+    SPEED_STEP_MPS,
+    KeyboardInput,
+    KeyDecoder,
+)
+from groundstation.operator_input import InputError
+
+
+def _type(master: int, slave: int, keys: bytes) -> None:
+    """Write keys on the master side and wait until the slave side has them (the pty hands
+    bytes over through a kernel work queue, not always before write() returns)."""
+    os.write(master, keys)
+    select.select([slave], [], [], 5.0)
+
+
+@pytest.fixture
+def pty():
+    master, slave = os.openpty()
+    yield master, slave
+    for fd in (master, slave):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+
+
+def test_keys_typed_on_the_terminal_drive_the_references(pty):
+    master, slave = pty
+    kb = KeyboardInput(slave)
+    try:
+        _type(master, slave, b"www")
+        a = kb.poll(0.0)
+        _type(master, slave, b"\x1b[A\x1b[B\x1b[Ba")  # up, down, down arrows, then a
+        b = kb.poll(0.04)
+        _type(master, slave, b"\x1b[D\x1b[Cd")  # left, right arrows, then d
+        c = kb.poll(0.08)
+        _type(master, slave, b"c")
+        d = kb.poll(0.12)
+    finally:
+        kb.close()
+    assert a.speed_mps == pytest.approx(3 * SPEED_STEP_MPS) and a.lateral_deg == 0.0
+    assert b.speed_mps == pytest.approx(2 * SPEED_STEP_MPS)
+    assert b.lateral_deg == pytest.approx(LATERAL_STEP_DEG)  # a = left = +
+    assert c.lateral_deg == pytest.approx(0.0)
+    assert (d.speed_mps, d.lateral_deg) == (0.0, 0.0)
+    assert a.source == "keyboard"
+
+
+def test_enter_toggles_the_dead_man_and_releasing_it_centres(pty):
+    master, slave = pty
+    kb = KeyboardInput(slave)
+    try:
+        first = kb.poll(0.0)
+        _type(master, slave, b"\rww")
+        on = kb.poll(0.04)
+        still = kb.poll(0.08)
+        _type(master, slave, b"\r")
+        off = kb.poll(0.12)
+    finally:
+        kb.close()
+    assert not first.enable
+    assert on.enable and still.enable and on.speed_mps == pytest.approx(0.2)
+    assert not off.enable and off.speed_mps == 0.0
+
+
+def test_arm_disarm_and_estop_are_one_edge_per_press(pty):
+    master, slave = pty
+    kb = KeyboardInput(slave)
+    try:
+        _type(master, slave, b"\rwr")
+        armed = kb.poll(0.0)
+        quiet = kb.poll(0.04)
+        _type(master, slave, b" ")
+        stop = kb.poll(0.08)
+        _type(master, slave, b"f")
+        disarm = kb.poll(0.12)
+    finally:
+        kb.close()
+    assert armed.arm and not quiet.arm
+    assert stop.estop and not stop.enable and stop.speed_mps == 0.0
+    assert disarm.disarm and not disarm.estop
+
+
+def test_an_arrow_split_across_reads_is_still_one_key():
+    dec = KeyDecoder()
+    assert dec.feed(b"\x1b") == []
+    assert dec.feed(b"[") == []
+    assert dec.feed(b"Aw") == ["up", "up"]
+    assert dec.feed(b"\x1bOD") == ["left"]  # application cursor mode
+    assert dec.feed(b"\x1b[5~x") == []  # page-up and an unused key: ignored
+
+
+def test_the_terminal_is_cbreak_while_open_and_restored_on_close(pty):
+    _, slave = pty
+    before = termios.tcgetattr(slave)
+    kb = KeyboardInput(slave)
+    during = termios.tcgetattr(slave)
+    kb.close()
+    after = termios.tcgetattr(slave)
+    lflag = 3
+    assert before[lflag] & termios.ICANON and before[lflag] & termios.ECHO
+    assert not during[lflag] & termios.ICANON and not during[lflag] & termios.ECHO
+    assert during[lflag] & termios.ISIG  # Ctrl-C still interrupts
+    assert after == before
+
+
+def test_a_terminal_that_hangs_up_reads_neutral(pty):
+    master, slave = pty
+    kb = KeyboardInput(slave)
+    try:
+        _type(master, slave, b"\rww")
+        assert kb.poll(0.0).enable
+        os.close(master)
+        select.select([slave], [], [], 5.0)  # readable once hung up
+        gone = kb.poll(0.04)
+    finally:
+        kb.close()
+    assert kb.hung_up and not gone.enable and gone.speed_mps == 0.0
+
+
+def test_not_a_terminal_is_one_line_naming_the_fix():
+    r, w = os.pipe()
+    try:
+        with pytest.raises(InputError) as err:
+            KeyboardInput(r)
+    finally:
+        os.close(r)
+        os.close(w)
+    msg = str(err.value)
+    assert msg == (
+        "keyboard input needs a terminal and stdin is not a tty: "
+        "run in a terminal or use --script FILE"
+    )
