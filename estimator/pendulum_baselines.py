@@ -31,10 +31,10 @@ from estimator.pendulum_inputs import (
     box_from_up,
 )
 
-MADGWICK_GAIN = 0.033
-MAHONY_KP = 1.0
-MAHONY_KI = 0.3
-COMPLEMENTARY_TAU_S = 1.0
+MADGWICK_GAIN = 0.005
+MAHONY_KP = 0.1
+MAHONY_KI = 0.001
+COMPLEMENTARY_TAU_S = 10.0
 
 
 def _dcm_up(q: np.ndarray) -> np.ndarray:

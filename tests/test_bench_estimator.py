@@ -1,0 +1,73 @@
+"""``spherebench bench estimator``: the filters on the twin's real telemetry (C firmware in the
+loop, NRF24 losses, real MAVLink frames) against the twin's ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from spherebench.bench_estimator import (
+    HELD_OUT_SEEDS,
+    TARGET_BASELINE_RATIO,
+    TARGET_MAX_DEG,
+    TARGET_RMS_DEG,
+    TUNING_SEEDS,
+    bench_estimator,
+)
+from spherebench.cli import main
+
+
+@pytest.fixture(scope="module")
+def report() -> dict:
+    # one held-out seed of the standard mission (the bench's default runs three)
+    return bench_estimator(seeds=[HELD_OUT_SEEDS[0]])
+
+
+def test_held_out_seeds_are_not_the_tuning_seeds() -> None:
+    assert not set(HELD_OUT_SEEDS) & set(TUNING_SEEDS)
+
+
+def test_the_mission_loses_telemetry_frames(report: dict) -> None:
+    assert 0.01 < report["imu_frames_lost_fraction"] < 0.5
+
+
+def test_kalman_meets_the_issue_targets_on_a_held_out_seed(report: dict) -> None:
+    k = report["filters"]["kalman"]
+    best = min(report["filters"][b]["rms_deg"] for b in ("madgwick", "mahony", "complementary"))
+    assert k["rms_deg"] <= TARGET_RMS_DEG
+    assert k["max_deg"] <= TARGET_MAX_DEG
+    assert k["rms_deg"] <= TARGET_BASELINE_RATIO * best
+    assert report["checks"]["pass"]
+
+
+def test_plain_tilt_filters_are_fooled_by_the_rovers_accelerations(report: dict) -> None:
+    for name in ("madgwick", "mahony", "complementary"):
+        assert report["filters"][name]["max_deg"] > 3.0  # REFERENCES.md: degrees of error
+
+
+def test_cli_json_has_the_issue_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["bench", "estimator", "--seed", str(HELD_OUT_SEEDS[1]), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["filters"]) == {"kalman", "madgwick", "mahony", "complementary"}
+    for f in out["filters"].values():
+        assert {"rms_deg", "max_deg"} <= set(f)
+    assert code == (0 if out["checks"]["pass"] else 1)
+    assert out["seeds"] == [HELD_OUT_SEEDS[1]]
+
+
+def test_cli_refuses_an_open_loop_scenario_in_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["bench", "estimator", "--scenario", "thesis_test1_straight"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "closed-loop" in err and "\n" not in err
+
+
+def test_cli_names_a_missing_scenario_file(
+    capsys: pytest.CaptureFixture[str], tmp_path: pytest.TempPathFactory
+) -> None:
+    missing = f"{tmp_path}/nope.toml"
+    assert main(["bench", "estimator", "--scenario", missing]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "nope.toml" in err and "\n" not in err
