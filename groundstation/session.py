@@ -69,6 +69,7 @@ DEFAULT_LATERAL_LIMIT_RAD = 0.45
 """The firmware's default lateral_max_rad (parameter LAT_MAX), rad."""
 
 LINK_STATES = ("connected", "degraded", "lost")
+_NEUTRAL = OperatorInput(source="none")
 _EPS = 1e-9
 _MODE_NAMES = {
     k: e.name.removeprefix("SB_FIRMWARE_MODE_").lower()
@@ -183,12 +184,17 @@ class GcsSession:
         self.remrssi: int | None = None
         self.manual_sent = 0
         """MANUAL_CONTROL frames sent so far."""
+        self.commands_sent = 0
+        """COMMAND_LONG frames sent so far (retries included)."""
 
     # --- uplink ---------------------------------------------------------------------------
 
-    def tick(self, now_s: float, inp: OperatorInput) -> bytes:
-        """The frames to send at ``now_s`` for the operator's input ``inp``. Call it at least
-        at 25 Hz (on a multiple of 0.04 s for exactly even MANUAL_CONTROL spacing)."""
+    def tick(self, now_s: float, inp: OperatorInput | None) -> bytes:
+        """The frames to send at ``now_s`` for the operator's input ``inp`` (None: no input
+        device, read as neutral with the dead-man released). Call it at least at 25 Hz (on a
+        multiple of 0.04 s for exactly even MANUAL_CONTROL spacing)."""
+        if inp is None:
+            inp = _NEUTRAL
         out = bytearray()
         self._update_link(now_s)
         if self._hb_t0 is None:
@@ -237,6 +243,7 @@ class GcsSession:
         self._command = cmd
 
     def _command_frame(self, cmd: _Command, confirmation: int) -> bytes:
+        self.commands_sent += 1
         return self.codec.encode(
             dialect.MAVLink_command_long_message(
                 self.target_system,
@@ -436,6 +443,30 @@ class GcsSession:
             frames_received=self.frames_received,
             frames_missing=self.frames_missing,
         )
+
+    @property
+    def link_quality_pct(self) -> float:
+        """100 x the fraction of the rover's frames received over the last LOSS_WINDOW_S (as
+        of the last message or tick); 0 while the link is lost."""
+        if self._link == "lost":
+            return 0.0
+        w = self._window
+        missing = sum(m for _, m in w)
+        return 100.0 * len(w) / (len(w) + missing) if w else 0.0
+
+    def summary(self) -> dict[str, object]:
+        """What the session saw, JSON-ready: link state, rover mode, frame counts, commands."""
+        return {
+            "link_state": self._link,
+            "rover_mode": self.rover_mode,
+            "rover_armed": self.rover_armed,
+            "frames_received": self.frames_received,
+            "frames_missing": self.frames_missing,
+            "manual_control_sent": self.manual_sent,
+            "commands_sent": self.commands_sent,
+            "pending_command": None if self._command is None else self._command.kind,
+            "estop_latched": self._estop_latched,
+        }
 
     def status_line(self, now_s: float) -> str:
         """One line for the screen, e.g. "link connected | rover armed | loss 0 % | hb 0.3 s"."""

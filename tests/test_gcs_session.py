@@ -344,6 +344,9 @@ def test_sequence_gaps_estimate_the_frame_loss_and_degrade_the_link():
     assert status.loss_fraction == _approx_rel(truth, 0.02)
     assert bench.session.link_state == "degraded"
     assert any("rover frames lost" in t for t in bench.texts())
+    assert bench.session.link_quality_pct == _approx_rel(100.0 * (1.0 - truth), 2.0)
+    summary = bench.session.summary()
+    assert summary["frames_missing"] == sum(lose for _, lose in dropped)
 
     bench2 = Bench(down_filter=lossy(0.05))
     bench2.run_until(8.0, _hold())
@@ -355,6 +358,40 @@ def _approx_rel(x: float, abs_tol: float):
     import pytest
 
     return pytest.approx(x, abs=abs_tol)
+
+
+def test_manual_control_keeps_25hz_on_average_when_ticked_with_jitter():
+    session = GcsSession()
+    session.on_message(_rover_heartbeat(armed=True), 0.0)
+    codec = MavCodec(1, 1)
+    rng = np.random.default_rng(1)
+    t, t_last, times = 0.0, 0.0, []
+    while t < 20.0:
+        t_last = t
+        for m in codec.feed(session.tick(t, None)):
+            if m.get_type() == "MANUAL_CONTROL":
+                times.append(t)
+                assert not m.buttons & dialect.SB_MANUAL_BUTTON_ENABLE  # no input: released
+        t += float(rng.uniform(0.001, 0.012))
+        if int(t) != int(t_last):  # the rover's 1 Hz heartbeat keeps it armed
+            session.on_message(_rover_heartbeat(armed=True), t)
+    # phase-locked to the first frame: frame k goes at the first tick at or after slot k, so
+    # it is late by less than one tick step and the rate does not drift
+    slots = times[0] + 0.04 * np.arange(len(times))
+    late = np.asarray(times) - slots
+    assert late.min() >= -1e-9 and late.max() < 0.012
+    assert len(times) == math.floor((t_last - times[0]) / 0.04 + 1e-9) + 1
+
+
+def _rover_heartbeat(armed: bool):
+    codec = MavCodec(1, 1)
+    flags = dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    flags |= dialect.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+    hb = dialect.MAVLink_heartbeat_message(
+        dialect.MAV_TYPE_GROUND_ROVER, dialect.MAV_AUTOPILOT_GENERIC, flags,
+        dialect.SB_FIRMWARE_MODE_ARMED if armed else dialect.SB_FIRMWARE_MODE_DISARMED, 4, 3,
+    )  # fmt: skip
+    return codec.feed(codec.encode(hb))[0]
 
 
 class SessionLink:
