@@ -159,14 +159,24 @@ def shell_meridians(radius_m: float = SHELL_RADIUS_M, n: int = 49) -> list[np.nd
     return [np.stack(v, axis=-1) for v in ((c, z, s), (z, c, s), (c, s, z))]
 
 
+@dataclass(frozen=True)
+class PathUpdate:
+    """Rows to send for one path segment: row k is the segment up to a point, at its time."""
+
+    index: int
+    t_s: np.ndarray
+    gcs_s: np.ndarray
+    strips: list[np.ndarray]
+
+
 class PathTrace:
     """The travelled path, decimated and split into segments so each update stays small.
 
     A point is kept when it is at least ``spacing_m`` from the last kept one; whenever the kept
     points reach ``max_points`` the spacing doubles, so a mission of any length stays bounded.
     Points go into segments of ``segment_points``; each new segment starts with the previous
-    one's last point so the drawn line is continuous. Only the open (last) segment changes, so a
-    flush re-sends at most ``segment_points`` points instead of the whole path.
+    one's last point so the drawn line is continuous. Only the open segment grows, so an update
+    re-sends at most ``segment_points`` points per row instead of the whole path.
     """
 
     def __init__(
@@ -182,11 +192,12 @@ class PathTrace:
         self.segment_points = segment_points
         self.max_points = max_points
         self.segments: list[list[tuple[float, float]]] = []
+        self.times: list[list[tuple[float, float]]] = []  # (rover s, gcs s or NaN) per point
         self.kept = 0
-        self._dirty: set[int] = set()
+        self._sent: dict[int, int] = {}  # segment -> points already sent
 
-    def add(self, x_m: float, y_m: float) -> bool:
-        """Offer a position (m); returns True when it was kept."""
+    def add(self, x_m: float, y_m: float, t_s: float = 0.0, gcs_s: float = math.nan) -> bool:
+        """Offer a position (m) at rover time ``t_s`` (s); returns True when it was kept."""
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             return False
         if self.segments:
@@ -194,20 +205,37 @@ class PathTrace:
             if math.hypot(x_m - lx, y_m - ly) < self.spacing_m:
                 return False
         if not self.segments or len(self.segments[-1]) >= self.segment_points:
-            start = [self.segments[-1][-1]] if self.segments else []
-            self.segments.append(start)
+            carry = bool(self.segments)
+            self.segments.append([self.segments[-1][-1]] if carry else [])
+            self.times.append([self.times[-1][-1]] if carry else [])
+            self._sent[len(self.segments) - 1] = 1 if carry else 0
         self.segments[-1].append((x_m, y_m))
-        self._dirty.add(len(self.segments) - 1)
+        self.times[-1].append((t_s, gcs_s))
         self.kept += 1
         if self.kept >= self.max_points:
             self.spacing_m *= 2.0
             self.max_points *= 2
         return True
 
-    def take_dirty(self) -> list[tuple[int, np.ndarray]]:
-        """Segments changed since the last call: (index, points (n, 2) in m); clears the set."""
-        out = [(i, np.asarray(self.segments[i], dtype=np.float64)) for i in sorted(self._dirty)]
-        self._dirty.clear()
+    def take_updates(self, min_dt_s: float = 1.0) -> list[PathUpdate]:
+        """What changed since the last call, as rows: one per ``min_dt_s`` s of rover time and
+        always the newest point, so the path grows in the viewer as the timeline plays."""
+        out = []
+        for i, sent in sorted(self._sent.items()):
+            n = len(self.segments[i])
+            if n <= sent:
+                continue
+            ends, last_t = [], -math.inf
+            for k in range(sent, n):
+                if self.times[i][k][0] - last_t >= min_dt_s or k == n - 1:
+                    ends.append(k)
+                    last_t = self.times[i][k][0]
+            pts = np.asarray(self.segments[i], dtype=np.float64)
+            t = np.asarray([self.times[i][k] for k in ends], dtype=np.float64)
+            out.append(PathUpdate(i, t[:, 0], t[:, 1], [pts[: k + 1] for k in ends]))
+            self._sent[i] = n
+        for i in [j for j in self._sent if j < len(self.segments) - 1]:
+            del self._sent[i]  # closed and sent
         return out
 
     @staticmethod

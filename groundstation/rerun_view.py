@@ -87,6 +87,7 @@ __all__ = [
 ]
 
 APPLICATION_ID = "spherebench"
+PATH_COLOR = (240, 160, 0)
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 LEVELS = {
     "trace": "TRACE",
@@ -271,17 +272,20 @@ class TelemetryView:
         *,
         live: str = "none",
         save_path: str | Path | None = None,
-        max_batch: int = 1024,
+        max_batch: int = 4096,
         max_age_s: float = 0.5,
-        max_span_s: float = 1.0,
+        max_span_s: float = 30.0,
+        path_dt_s: float = 1.0,
         clock: Callable[[], float] = time.monotonic,
         viewer: ViewerProcess | None = None,
         grpc_port: int | None = None,
         web_port: int | None = None,
         viewer_extra_env: Mapping[str, str] | None = None,
     ) -> None:
-        """Open the stream. ``live``: spawn | web | none | memory; batching limits in samples and
-        s (``clock`` gives wall seconds, for the age limit); ports default to free ones."""
+        """Open the stream. ``live``: spawn | web | none | memory. Batches go out every
+        ``max_batch`` samples, ``max_age_s`` s of wall time (``clock``) or ``max_span_s`` s of
+        rover time; the path grows in steps of ``path_dt_s`` s of rover time. Viewer ports
+        default to free ones."""
         if live not in ("spawn", "web", "none", "memory"):
             raise ViewError(f"live sink must be spawn, web, none or memory, got {live!r}")
         if not recording_id:
@@ -290,13 +294,13 @@ class TelemetryView:
         self.live = live
         self.save_path = Path(save_path) if save_path is not None else None
         self.max_batch, self.max_age_s, self.max_span_s = max_batch, max_age_s, max_span_s
+        self.path_dt_s = path_dt_s
         self._clock = clock
         self.viewer = viewer
         self.enabled = live != "none" or self.save_path is not None
         self._series = {s.key: _Columns(1) for s in SERIES}
         self._pose = _Columns(6)
         self._trace = PathTrace()
-        self._segment_time: dict[int, tuple[float, float]] = {}
         self._buffered = 0
         self._first_t = math.nan
         self._last_flush = clock()
@@ -366,10 +370,10 @@ class TelemetryView:
 
     # --- logging API (values in, nothing back) ---
 
-    def _note_time(self, t_s: float) -> None:
-        if math.isnan(self._first_t):
+    def _note_time(self, t_s: float, n: int = 1) -> None:
+        if self._buffered == 0:
             self._first_t = t_s
-        self._buffered += 1
+        self._buffered += n
 
     def log_pose(
         self,
@@ -393,8 +397,7 @@ class TelemetryView:
         p.g.append(g)
         p.v.append((x_m, y_m, heading_rad, shell_pitch_rad, pendulum_forward_rad,
                     pendulum_lateral_rad))  # fmt: skip
-        if self._trace.add(float(x_m), float(y_m)):
-            self._segment_time[len(self._trace.segments) - 1] = (float(t_s), g)
+        self._trace.add(float(x_m), float(y_m), float(t_s), g)
         self._note_time(t_s)
         self._maybe_flush(t_s)
 
@@ -406,19 +409,29 @@ class TelemetryView:
         if not self.enabled:
             return
         g = math.nan if gcs_s is None else float(gcs_s)
+        t = float(t_s)
+        n = 0
+        series, isfinite = self._series, math.isfinite
         for key, value in values.items():
-            col = self._series.get(key)
+            col = series.get(key)
             if col is None:
                 raise ViewError(
                     f"unknown telemetry series {key!r}; known: {', '.join(SERIES_BY_KEY)}"
                 )
-            if value is None or not math.isfinite(value):
+            if value is None:
                 continue
-            col.t.append(float(t_s))
+            try:
+                if not isfinite(value):
+                    continue
+            except TypeError:
+                raise ViewError(f"telemetry series {key}: {value!r} is not a number") from None
+            col.t.append(t)
             col.g.append(g)
-            col.v.append((float(value),))
-            self._note_time(t_s)
-        self._maybe_flush(t_s)
+            col.v.append((value,))
+            n += 1
+        if n:
+            self._note_time(t, n)
+            self._maybe_flush(t)
 
     def log_event(self, t_s: float, level: str, text: str, *, gcs_s: float | None = None) -> None:
         """A line in the event log at rover time ``t_s`` (s); ``level``: trace | debug | info |
@@ -487,13 +500,12 @@ class TelemetryView:
             self._send(SHELL_PATH, t, g, lambda m: rr.Transform3D.columns(quaternion=q_roll[m]))
             self._send(PENDULUM_PATH, t, g,
                        lambda m: rr.Transform3D.columns(quaternion=q_pend[m]))  # fmt: skip
-        for i, pts in self._trace.take_dirty():
-            ts, gs = self._segment_time[i]
-            self._set_time(ts, None if math.isnan(gs) else gs)
-            strip = np.column_stack([pts, np.zeros(len(pts))])
-            self.rec.log(
-                PathTrace.segment_path(i), rr.LineStrips3D([strip], colors=[(240, 160, 0)])
-            )
+        for up in self._trace.take_updates(self.path_dt_s):
+            strips = [np.column_stack([p, np.zeros(len(p))]) for p in up.strips]
+            self._send(PathTrace.segment_path(up.index), up.t_s, up.gcs_s,
+                       lambda m, s=strips: rr.LineStrips3D.columns(
+                           strips=[x for x, k in zip(s, m, strict=True) if k],
+                           colors=[PATH_COLOR] * int(m.sum())))  # fmt: skip
         self._buffered = 0
         self._first_t = math.nan
         self._last_flush = self._clock()

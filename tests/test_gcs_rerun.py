@@ -278,6 +278,22 @@ def test_path_on_the_ground_follows_the_circle_decimated_and_continuous(mission_
     assert len(p) == int(arc / (4 * 0.4 / RATE_HZ)) + 1
 
 
+def test_path_rows_end_at_the_rover_position_of_their_time_so_the_path_grows_on_replay(
+    mission_rrd,
+):
+    path, _ = mission_rrd
+    ents = read_entities(path)
+    n_rows = 0
+    for k in (k for k in ents if k.startswith("/world/path/seg_")):
+        for t_ns, g_ns, strips in rows(ents[k], "LineStrips3D:strips"):
+            t = t_ns / 1e9
+            x, y = pose(t)[:2]
+            np.testing.assert_allclose(strips[0][-1], [x, y, 0.0], atol=1e-5)
+            assert abs(g_ns - gcs(t) * 1e9) < 1e3
+            n_rows += 1
+    assert n_rows >= DURATION_S - 1  # about one row per second of rover time
+
+
 def test_blueprint_is_inside_the_rrd_with_a_3d_view_the_plots_and_the_event_log(mission_rrd):
     path, _ = mission_rrd
     reader = RrdReader(path)
@@ -303,7 +319,7 @@ def test_blueprint_is_inside_the_rrd_with_a_3d_view_the_plots_and_the_event_log(
 
 def test_path_trace_keeps_spaced_points_in_overlapping_segments_and_stays_bounded():
     trace = PathTrace(spacing_m=0.05, segment_points=10, max_points=40)
-    kept = [trace.add(0.01 * i, 0.0) for i in range(1001)]  # 10 m in 1 cm steps
+    kept = [trace.add(0.01 * i, 0.0, 0.01 * i) for i in range(1001)]  # 10 m, 1 cm per 10 ms
     assert kept[0] and not kept[1]
     total = sum(kept)
     # 0.05 m up to 40 points (1.95 m), then 0.1 m up to 80, 0.2 m up to 160 ...: bounded
@@ -313,9 +329,17 @@ def test_path_trace_keeps_spaced_points_in_overlapping_segments_and_stays_bounde
     for a, b in zip(trace.segments, trace.segments[1:], strict=False):
         assert b[0] == a[-1]
     assert not trace.add(float("nan"), 0.0)
-    dirty = trace.take_dirty()
-    assert [i for i, _ in dirty] == list(range(len(trace.segments)))
-    assert trace.take_dirty() == []
+    ups = trace.take_updates(min_dt_s=1.0)
+    assert [u.index for u in ups] == list(range(len(trace.segments)))
+    for u in ups:
+        # rows at least 1 s apart except the newest point, each the segment up to that time
+        assert np.all(np.diff(u.t_s)[:-1] >= 1.0 - 1e-9)
+        assert [len(s) for s in u.strips] == sorted(len(s) for s in u.strips)
+        assert u.strips[-1].tolist() == [list(p) for p in trace.segments[u.index]]
+    assert trace.take_updates() == []
+    trace.add(20.0, 0.0, 20.0)
+    (u,) = trace.take_updates()
+    assert u.index == len(trace.segments) - 1 and u.t_s.tolist() == [20.0]
 
 
 # --- decisions (pure) -----------------------------------------------------------------------
@@ -381,6 +405,8 @@ def test_bad_samples_are_one_line_errors_naming_the_problem(tmp_path):
     with TelemetryView("r1-x", live="none", save_path=tmp_path / "x.rrd") as view:
         with pytest.raises(ViewError, match="unknown telemetry series 'sped_mps'"):
             view.log_series(0.0, sped_mps=1.0)
+        with pytest.raises(ViewError, match="speed_mps: 'fast' is not a number"):
+            view.log_series(0.0, speed_mps="fast")
         with pytest.raises(ViewError, match="event level must be one of"):
             view.log_event(0.0, "loud", "x")
     with pytest.raises(ViewError, match="recording id is empty"):
@@ -460,3 +486,11 @@ def test_viewer_that_cannot_bind_its_port_is_a_one_line_error():
         with pytest.raises(ViewError, match="rerun viewer exited with code") as exc:
             TelemetryView("r1-busy", live="web", grpc_port=port)
     assert "\n" not in str(exc.value)
+
+
+def test_throughput_bench_writes_the_same_samples_batched_and_per_sample():
+    from tests.bench.bench_rerun import bench_rerun_throughput
+
+    rep = bench_rerun_throughput(mission_s=3.0)
+    assert rep["same_samples"] and rep["ticks"] == 75
+    assert rep["samples"] == 75 * 12 + 3 * 4  # 3 transforms + 9 series per tick, 4 slow at 1 Hz
