@@ -161,9 +161,11 @@ class MissionLogWriter:
 
     ``write(t_us, frame)`` costs an append to a buffer; the buffer goes to the file and is
     fsynced (``durable``) whenever the caller's clock has moved ``flush_period_s`` past the
-    last flush. Call ``maybe_flush(now_us)`` from an idle loop, and ``close()`` at the end
-    (also as a context manager). Raises MissionLogError (one line) when the files cannot be
-    written.
+    last flush. Written out is enough to survive the process (kill -9); the fsync is for the
+    machine (power loss), and costs 0.5-2 ms each: ``durable=False`` suits a log re-written
+    from another one (replay --fast) or made in lockstep, which fsyncs once at close. Call
+    ``maybe_flush(now_us)`` from an idle loop, and ``close()`` at the end (also as a context
+    manager). Raises MissionLogError (one line) when the files cannot be written.
     """
 
     def __init__(
@@ -268,6 +270,8 @@ class MissionLogWriter:
         """Flush, close, and rewrite the sidecar with ``complete: true``; returns the sidecar."""
         if not self._closed:
             self.flush()
+            if not self.durable:
+                os.fsync(self._fd)  # once, so a finished log is on disk whatever the mode
             os.close(self._fd)
             self._closed = True
             self._write_sidecar(complete=True)

@@ -66,3 +66,47 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         help=f"RMS departure allowed for a signal ({', '.join(THRESHOLDS)}), repeatable",
     )  # fmt: skip
     r.set_defaults(func=cmd_resim)
+
+
+def bench_writer(n_frames: int = 720_000) -> list[str]:
+    """The mission-log writer's cost against a bare protocol.tlog.TlogWriter on a buffered
+    file, same frames (the golden log's, repeated) stamped 5 ms apart (200 frames/s), same
+    run; lines of frames/s and the ratio. 720 000 frames = 60 min of a live mission."""
+    import tempfile
+    import time
+
+    from groundstation.mission_log import MissionLogWriter, MissionMeta
+    from protocol.tlog import TlogWriter, read_tlog
+
+    golden = Path(__file__).resolve().parent.parent / "tests" / "data" / "demo_4s.tlog"
+    frames = [r.frame for r in read_tlog(golden.read_bytes())[0]]
+    t0_us = 1_767_225_600_000_000
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        with open(Path(tmp) / "base.tlog", "wb") as f:
+            w = TlogWriter(f)
+            for i in range(n_frames):
+                w.write(t0_us + i * 5000, frames[i % len(frames)])
+        base = time.perf_counter() - start
+        lines = [
+            f"{n_frames} frames ({n_frames / 12_000:.0f} min at 200/s): bare TlogWriter "
+            f"{base:.2f} s ({n_frames / base:,.0f} frames/s)"
+        ]
+        for durable in (False, True):
+            meta = MissionMeta("bench", "bench", 0.0)
+            start = time.perf_counter()
+            with MissionLogWriter(Path(tmp) / f"m{durable}.tlog", meta, durable=durable) as m:
+                for i in range(n_frames):
+                    m.write(t0_us + i * 5000, frames[i % len(frames)])
+            s = time.perf_counter() - start
+            lines.append(
+                f"  MissionLogWriter durable={durable}: {s:.2f} s ({n_frames / s:,.0f} frames/s, "
+                f"{m.flushes} flushes), {s / base:.2f}x the bare writer"
+            )
+    return lines
+
+
+if __name__ == "__main__":  # uv run python -m spherebench.mission_cli bench-writer [N]
+    if sys.argv[1:2] != ["bench-writer"]:
+        sys.exit("usage: python -m spherebench.mission_cli bench-writer [N_FRAMES]")
+    print("\n".join(bench_writer(*(int(a) for a in sys.argv[2:3]))))

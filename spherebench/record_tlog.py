@@ -132,7 +132,9 @@ def record_tlog_file(
         clock={"time_base": "sim", "t0_unix_us": start_us},
     )
     try:
-        writer = MissionLogWriter(path, meta)
+        # durable=False: a lockstep log can be made again; written out every 0.5 s of sim
+        # time all the same, fsynced once at close
+        writer = MissionLogWriter(path, meta, durable=False)
     except MissionLogError as exc:
         raise ScenarioError(str(exc)) from None
     try:
