@@ -11,8 +11,16 @@ What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
   frames are exactly 0.04 s apart when ticked on a multiple of it;
 - COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM on an arm / disarm / e-stop press, sent at once
   and again every 0.5 s, ``confirmation`` counting 1, 2, ... on the repeats (common.xml), up
-  to 5 tries, until the rover's COMMAND_ACK; an e-stop is a forced disarm (param2 = 21196)
-  and keeps the dead-man bit clear until the next arm press.
+  to 5 tries, until the rover's COMMAND_ACK (TEMPORARILY_REJECTED, e.g. while the rover
+  calibrates, keeps the retries going; DENIED and the like end them). An e-stop is a forced
+  disarm (param2 = 21196) and keeps the dead-man bit clear until the next arm press. One
+  press per sample counts, e-stop before disarm before arm. MANUAL_CONTROL also goes out
+  while the rover reports itself armed, so a lost disarm cannot leave it in failsafe with a
+  stale reference; with no arm asked for, its dead-man bit is clear.
+- An arm press while the rover reports "disarmed" is sent as a disarm first, then the arm once
+  the disarm is acknowledged: the firmware arms on a fresh arm request only, and after it has
+  disarmed itself (failsafe, then standstill) its last request is still "arm", so an arm alone
+  would be DENIED (firmware/src/rc_link.c, rc_core.c arm_latch).
 
 Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
 

@@ -383,6 +383,25 @@ def test_manual_control_keeps_25hz_on_average_when_ticked_with_jitter():
     assert len(times) == math.floor((t_last - times[0]) / 0.04 + 1e-9) + 1
 
 
+def test_radio_status_from_the_ground_radio_is_kept_and_not_counted_as_rover_frames():
+    session = GcsSession()
+    radio = MavCodec(51, 68)  # a SiK-style ground radio's own ids
+    msg = radio.feed(radio.encode(dialect.MAVLink_radio_status_message(180, 170, 90, 20, 25, 3, 0)))
+    session.on_message(msg[0], 1.0)
+    status = session.status(1.0)
+    assert (status.rssi, status.remrssi) == (180, 170)
+    assert status.frames_received == 0 and status.link_state == "lost"
+
+
+def test_simultaneous_presses_count_estop_first_and_none_before_arming_sends_no_manual():
+    session = GcsSession()
+    codec = MavCodec(1, 1)
+    sent = codec.feed(session.tick(0.0, OperatorInput(arm=True, disarm=True, estop=True)))
+    cmds = [m for m in sent if m.get_type() == "COMMAND_LONG"]
+    assert len(cmds) == 1 and cmds[0].param2 == FORCE_DISARM
+    assert not any(m.get_type() == "MANUAL_CONTROL" for m in sent)
+
+
 def _rover_heartbeat(armed: bool):
     codec = MavCodec(1, 1)
     flags = dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
