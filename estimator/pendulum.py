@@ -86,14 +86,14 @@ class KalmanParams:
     accelerometer sample whose normalised innovation exceeds it is skipped (a bump)."""
 
     q_pitch_jerk: float = 2000.0
-    q_beta_jerk: float = 5000.0
+    q_beta_jerk: float = 1000.0
     q_roll_acc: float = 0.5
     q_lat_acc: float = 50.0
     q_yaw_acc: float = 5.0
     q_bias: float = 1e-8
     gyro_sigma_rps: float = 0.01
-    acc_box_sigma_mps2: float = 0.5
-    acc_pend_sigma_mps2: float = 1.0
+    acc_box_sigma_mps2: float = 1.0
+    acc_pend_sigma_mps2: float = 0.7
     encoder_sigma_rad: float = 1e-4
     gate_sigma: float = 6.0
 

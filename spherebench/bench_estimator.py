@@ -9,14 +9,21 @@ complementary baselines (estimator.pendulum_baselines). The firmware's own estim
 (SB_PENDULUM, 10 Hz, held between frames) is reported alongside, not as a baseline.
 
 Error metric: at every trace row (the twin's truth, ``[trace] period``, 100 Hz in the standard
-mission) from ``EVAL_START_S`` (the end of the 1 s boot calibration) to the end, each filter's
+mission) from ``EVAL_START_S`` = 1.5 s to the end, each filter's
 estimate at that instant, given every message sampled at or before it (``time_boot_ms`` is the
 sample time; the firmware's clock starts with the twin's, so sim time = time_boot_ms / 1000;
 the radio's delivery delay is left out: this measures estimation, not latency), minus the
 twin's truth (sim/twin.py ``assembly_angles``). RMS and max are over both angles together
 (forward and lateral errors pooled), over all seeds; per-angle figures are in the JSON too.
 
-Seeds: the filters' gains were chosen on ``TUNING_SEEDS``; the bench runs on the held-out
+The 1.5 s: the boot calibration takes the IMU samples of the first second and ends with the
+first sample after it (later when that frame is lost); the mission's hand releases the shell at
+1.5 s. A row without an estimate counts as 180 deg, so a filter cannot hide by staying silent.
+``imu_frames_lost_fraction`` is 1 - SB_IMU_DIFFERENTIAL frames received / (25 Hz x duration).
+
+Seeds: the filters' gains were chosen on ``TUNING_SEEDS`` (baselines: the best RMS of a small
+grid each, Madgwick gain 0.0005-0.1, Mahony k_P 0.02-1 x k_I 0.001-0.1, complementary tau
+1-100 s; Kalman: one-at-a-time changes of its noise parameters); the bench runs on the held-out
 ``HELD_OUT_SEEDS`` (or ``--seed N``). Targets (issue 5): Kalman RMS <= 0.5 deg, max <= 1.5 deg,
 and RMS <= half the best baseline's.
 """
@@ -146,7 +153,8 @@ def errors(
     filt: PendulumFilter | _FirmwareEcho, cap: Capture, start_s: float = EVAL_START_S
 ) -> tuple[np.ndarray, np.ndarray]:
     """(forward, lateral) errors (rad) of ``filt`` at every truth row from ``start_s`` (see the
-    module docstring). A row without an estimate yet counts as an error of pi (never hidden)."""
+    module docstring). A row without an estimate yet counts as an error of pi (180 deg: never
+    hidden)."""
     ef: list[float] = []
     el: list[float] = []
     j, msgs = 0, cap.messages
