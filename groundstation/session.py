@@ -459,8 +459,7 @@ class GcsSession:
         if self._link == "lost":
             return 0.0
         w = self._window
-        missing = sum(m for _, m in w)
-        return 100.0 * len(w) / (len(w) + missing) if w else 0.0
+        return 100.0 * len(w) / (len(w) + sum(m for _, m in w)) if w else 0.0
 
     def summary(self) -> dict[str, object]:
         """What the session saw, JSON-ready: link state, rover mode, frame counts, commands."""
@@ -477,15 +476,12 @@ class GcsSession:
         }
 
     def status_line(self, now_s: float) -> str:
-        """One line for the screen, e.g. "link connected | rover armed | loss 0 % | hb 0.3 s"."""
+        """One line for the screen: "link connected | rover armed | loss 0% | heartbeat 0.3 s
+        ago" (plus a pending command and the e-stop latch)."""
         s = self.status(now_s)
         hb = "never" if s.heartbeat_age_s is None else f"{s.heartbeat_age_s:.1f} s ago"
-        parts = [
-            f"link {s.link_state}",
-            f"rover {s.rover_mode or '?'}",
-            f"loss {s.loss_fraction:.0%}",
-        ]
-        parts.append(f"heartbeat {hb}")
+        parts = [f"link {s.link_state}", f"rover {s.rover_mode or '?'}"]
+        parts += [f"loss {s.loss_fraction:.0%}", f"heartbeat {hb}"]
         if s.pending_command:
             parts.append(f"{s.pending_command} pending")
         if self._estop_latched:
