@@ -277,6 +277,11 @@ def decide_view(
         raise ViewError(f"--save must name an .rrd file, got {str(path)!r}")
     if mode == "memory" and path is not None:
         raise ViewError("rerun view mode 'memory' keeps the recording in memory; drop --save")
+    if mode == "spawn" and not has_display(env, platform):
+        raise ViewError(
+            "cannot spawn the Rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset); "
+            "use the web viewer or --save FILE.rrd"
+        )
     live = mode
     if mode == "auto":
         live = "spawn" if has_display(env, platform) else "web"

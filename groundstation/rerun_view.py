@@ -88,6 +88,7 @@ __all__ = [
 
 APPLICATION_ID = "spherebench"
 PATH_COLOR = (240, 160, 0)
+SPAWN_GRACE_S = 0.5
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 LEVELS = {
     "trace": "TRACE",
@@ -136,11 +137,13 @@ class ViewerProcess:
         web_port: int | None = None,
         extra_env: Mapping[str, str] | None = None,
         ready_timeout_s: float = 30.0,
+        spawn_grace_s: float = SPAWN_GRACE_S,
     ) -> None:
         """Start the child and wait until its gRPC port accepts connections (ports: TCP)."""
         if kind not in ("spawn", "web"):
             raise ViewError(f"viewer kind must be spawn or web, got {kind!r}")
         self.kind = kind
+        self.spawn_grace_s = spawn_grace_s
         self.grpc_port = grpc_port or free_port()
         self.web_port = (web_port or free_port()) if kind == "web" else None
         args = [str(rerun_executable()), "--bind", "127.0.0.1", "--port", str(self.grpc_port)]
@@ -190,14 +193,16 @@ class ViewerProcess:
         # Ready = the child says it listens on our ports (a port that merely accepts could be
         # someone else's) and the port answers.
         deadline = time.monotonic() + timeout_s
+        grace_until: float | None = None
         while True:
+            now = time.monotonic()
             code = self.proc.poll()
             if code is not None:
                 lines = [_ANSI.sub("", ln).strip() for ln in self.log_text().splitlines()]
                 lines = [ln for ln in lines if ln]
                 errors = [ln for ln in lines if ln.startswith("Error")]
                 why = (errors or lines or ["no output"])[-1][:200]
-                self.close()
+                self.close(force=True)
                 raise ViewError(
                     f"rerun viewer exited with code {code} ({why}); "
                     "free the port, or use --save FILE.rrd without a viewer"
@@ -206,10 +211,16 @@ class ViewerProcess:
             if all(m in text for m in self._ready_markers()):
                 try:
                     with socket.create_connection(("127.0.0.1", self.grpc_port), timeout=0.2):
-                        return
+                        pass
                 except OSError:
                     pass
-            if time.monotonic() > deadline:
+                else:
+                    if self.kind == "web" or (grace_until is not None and now > grace_until):
+                        return
+                    # the native viewer listens before it opens its window: give a failing
+                    # window (no usable display) the time to show
+                    grace_until = grace_until or now + self.spawn_grace_s
+            if now > deadline:
                 self.close(force=True)
                 raise ViewError(
                     f"rerun viewer did not listen on 127.0.0.1:{self.grpc_port} within "

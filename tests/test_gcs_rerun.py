@@ -30,6 +30,7 @@ from groundstation.rerun_blueprint import (
 )
 from groundstation.rerun_view import (
     TelemetryView,
+    ViewerProcess,
     ViewError,
     decide_view,
     has_display,
@@ -368,6 +369,7 @@ def test_display_detection_picks_spawn_with_a_display_and_web_without():
         ("browser", None, "mode must be one of"),
         ("auto", "mission.txt", "must name an .rrd"),
         ("memory", "m.rrd", "drop --save"),
+        ("spawn", None, "cannot spawn the Rerun viewer: no display"),
     ],
 )
 def test_bad_view_choices_are_one_line_errors(mode, save, needle):
@@ -494,3 +496,12 @@ def test_throughput_bench_writes_the_same_samples_batched_and_per_sample():
     rep = bench_rerun_throughput(mission_s=3.0)
     assert rep["same_samples"] and rep["ticks"] == 75
     assert rep["samples"] == 75 * 12 + 3 * 4  # 3 transforms + 9 series per tick, 4 slow at 1 Hz
+
+
+def test_native_viewer_that_cannot_open_a_window_is_a_one_line_error(monkeypatch):
+    # a real `rerun` native viewer child with no display: it listens, then fails on the window
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ViewError, match="rerun viewer exited with code") as exc:
+        ViewerProcess("spawn", spawn_grace_s=20.0)
+    assert "DISPLAY" in str(exc.value) and "\n" not in str(exc.value)
