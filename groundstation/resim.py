@@ -170,6 +170,18 @@ def extract_telemetry(msgs: Iterable[Message]) -> Telemetry:
     return Telemetry(sig, modes)
 
 
+def _in_window(modes: list[tuple[float, int]], recorded: Telemetry) -> list[tuple[float, int]]:
+    """``modes`` cut to the time the recording covers (a log may start after boot and end
+    before the run): the mode in force at its first sample, then the changes up to its last."""
+    if not recorded.modes:
+        return modes
+    keys = [k for sig in recorded.signals.values() for k in sig] + [t for t, _ in recorded.modes]
+    start, end = recorded.modes[0][0], max(keys)
+    before = [(t, m) for t, m in modes if t <= start]
+    head = [(start, before[-1][1])] if before else []
+    return head + [(t, m) for t, m in modes if start < t <= end]
+
+
 def compare(
     recorded: Telemetry, new: Telemetry, thresholds: dict[str, float] | None = None
 ) -> dict[str, Any]:
@@ -200,17 +212,18 @@ def compare(
             "coverage": coverage, "rms": rms, "max": peak, "threshold_rms": th[name], "ok": ok,
         }  # fmt: skip
         out["ok"] = out["ok"] and ok
-    rec_seq = [m for _, m in recorded.modes]
-    new_seq = [m for _, m in new.modes]
+    rec_modes, new_modes = recorded.modes, _in_window(new.modes, recorded)
+    rec_seq = [m for _, m in rec_modes]
+    new_seq = [m for _, m in new_modes]
     shift = (
-        max((abs(a[0] - b[0]) / 1000.0 for a, b in zip(recorded.modes, new.modes, strict=True)),
+        max((abs(a[0] - b[0]) / 1000.0 for a, b in zip(rec_modes, new_modes, strict=True)),
             default=0.0)
         if rec_seq == new_seq else None
     )  # fmt: skip
     modes_ok = shift is not None and shift <= MODE_TIME_TOL_S
     out["modes"] = {
         "recorded": [{"t_s": t / 1000.0, "mode": m} for t, m in recorded.modes],
-        "new": [{"t_s": t / 1000.0, "mode": m} for t, m in new.modes],
+        "new": [{"t_s": t / 1000.0, "mode": m} for t, m in new_modes],
         "max_shift_s": shift,
         "tolerance_s": MODE_TIME_TOL_S,
         "ok": modes_ok,

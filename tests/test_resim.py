@@ -107,8 +107,8 @@ def test_clock_from_downlink_finds_the_epoch_rate_and_wrap():
 
 
 def test_compare_wraps_angles_and_flags_a_different_mode_sequence():
-    rec = Telemetry({"yaw_rad": {0.0: math.pi - 0.01, 100.0: 0.0}}, [(0.0, 0), (1000.0, 1)])
-    new = Telemetry({"yaw_rad": {0.0: -math.pi + 0.01, 100.0: 0.0}}, [(0.0, 0), (1000.0, 1)])
+    rec = Telemetry({"yaw_rad": {0.0: math.pi - 0.01, 2000.0: 0.0}}, [(0.0, 0), (1000.0, 1)])
+    new = Telemetry({"yaw_rad": {0.0: -math.pi + 0.01, 2000.0: 0.0}}, [(0.0, 0), (1000.0, 1)])
     r = compare(rec, new)
     assert r["signals"]["yaw_rad"]["max"] == pytest.approx(0.02)
     assert r["modes"]["ok"] and r["ok"]
@@ -117,6 +117,12 @@ def test_compare_wraps_angles_and_flags_a_different_mode_sequence():
     assert not compare(rec, moved)["ok"]
     other = Telemetry(new.signals, [(0.0, 0), (1000.0, 3)])
     assert compare(rec, other)["modes"]["max_shift_s"] is None and not compare(rec, other)["ok"]
+    # a log that starts after boot: the new run's earlier modes are outside it, not departures
+    late = Telemetry({"yaw_rad": {3000.0: 0.0, 9000.0: 0.0}}, [(3000.0, 1), (5000.0, 2)])
+    booted = Telemetry(late.signals, [(0.0, 0), (1000.0, 1), (5000.0, 2), (9500.0, 3)])
+    r = compare(late, booted)
+    assert r["modes"]["new"] == [{"t_s": 3.0, "mode": 1}, {"t_s": 5.0, "mode": 2}]
+    assert r["modes"]["ok"] and r["ok"]
     # samples the new run does not have count against it
     sparse = Telemetry({"yaw_rad": {0.0: math.pi - 0.01}}, rec.modes)
     assert compare(rec, sparse)["signals"]["yaw_rad"]["coverage"] == 0.5
