@@ -20,11 +20,13 @@ with SI values). The voltage is multiplied by ``voltage_scale``, the divider cal
 Start-up: the estimator is not told the initial SoC. For the first ``rest_s`` seconds of valid
 samples the pack is assumed at rest (the firmware calibrates its gyros with the motors off): the
 mean measured current over that window is taken as the current sensor's zero offset and removed
-from every later sample, and the mean voltage is mapped through the inverse OCV curve to the
-initial SoC, with a large initial variance (``initial_soc_sigma``). That reading is also the
-first rest point of the capacity learner (:mod:`estimator.battery_capacity`): after a later
-rest with an SoC swing of at least 15 %, the charge counted in between over the OCV SoC change
-refines ``capacity_ah`` (the prior, x0.95..1.05 off the truth) for the rest of the session.
+from every later sample (and refined by every later sample taken with both motor setpoints at
+0 A, when the pack current is truly zero), and the mean voltage is mapped through the inverse
+OCV curve to the initial SoC, with a large initial variance (``initial_soc_sigma``). That
+reading is also the first rest point of the capacity learner (:mod:`estimator.battery_capacity`):
+after a later rest with an SoC swing of at least 15 %, the charge counted in between over the
+OCV SoC change refines ``capacity_ah`` (the prior, x0.95..1.05 off the truth) for the rest of
+the session.
 
 Remaining time (s) = (SoC - ``empty_soc``) * 3600 C / I (C the capacity in use), at the
 low-pass-filtered present draw (time constant ``draw_tau_s``) and at the nominal mission
@@ -176,6 +178,7 @@ class BatteryEstimator:
         self._t0: float | None = None
         self._t_last: float | None = None
         self.current_offset_a = 0.0
+        self._zero_sum, self._zero_n = 0.0, 0
         self.x = np.zeros(2)
         self.P = np.zeros((2, 2))
         self.ready = False
@@ -204,18 +207,26 @@ class BatteryEstimator:
 
     def on_message(self, msg: Any) -> BatteryEstimate | None:
         """Feed one decoded pymavlink message: SB_MOTORS (``time_boot_ms`` ms,
-        ``pack_voltage`` mV, ``pack_current`` cA) updates the estimate; any other type is
-        ignored. Returns the latest estimate (None before the start-up window ends)."""
+        ``pack_voltage`` mV, ``pack_current`` cA; both setpoints 0 cA = motors off) updates
+        the estimate; any other type is ignored. Returns the latest estimate (None before the
+        start-up window ends)."""
         if msg.get_type() != "SB_MOTORS":
             return self.last
         return self.update(
-            msg.time_boot_ms / 1000.0, msg.pack_voltage / 1000.0, msg.pack_current / 100.0
+            msg.time_boot_ms / 1000.0,
+            msg.pack_voltage / 1000.0,
+            msg.pack_current / 100.0,
+            msg.setpoint1 == 0 and msg.setpoint2 == 0,
         )
 
-    def update(self, now: float, voltage_v: float, current_a: float) -> BatteryEstimate | None:
+    def update(
+        self, now: float, voltage_v: float, current_a: float, motors_off: bool = False
+    ) -> BatteryEstimate | None:
         """Feed one measurement: ``now`` (s), pack voltage (V) and current (A, + = discharge)
-        as the firmware's ADC scaled them. Samples with a voltage <= 1 V (no ADC sample yet)
-        are skipped. Returns None until the start-up window ends, then the estimate."""
+        as the firmware's ADC scaled them. ``motors_off``: both drivers are commanded 0 A, so
+        the true pack current is zero (the electronics have their own supply) and the sample
+        refines the current sensor's zero offset. Samples with a voltage <= 1 V (no ADC sample
+        yet) are skipped. Returns None until the start-up window ends, then the estimate."""
         if not (math.isfinite(voltage_v) and math.isfinite(current_a)) or voltage_v <= 1.0:
             return self.last
         v = voltage_v * self.p.voltage_scale
@@ -228,6 +239,10 @@ class BatteryEstimator:
             return None
         if self._t_last is not None and now < self._t_last:
             return self.last  # out of order (a late duplicate): already accounted for
+        if motors_off:
+            self._zero_sum += current_a
+            self._zero_n += 1
+            self.current_offset_a = self._zero_sum / self._zero_n
         i = current_a - self.current_offset_a
         dt = now - (self._t_last if self._t_last is not None else now)
         self._t_last = now
@@ -242,7 +257,8 @@ class BatteryEstimator:
 
     def _start(self, now: float) -> None:
         rest = np.asarray(self._rest)
-        self.current_offset_a = float(rest[:, 1].mean())
+        self._zero_sum, self._zero_n = float(rest[:, 1].sum()), len(rest)
+        self.current_offset_a = self._zero_sum / self._zero_n
         soc0 = self.soc_from_ocv(float(rest[:, 0].mean()))
         self._soc0 = soc0
         self.capacity.anchor(soc0, 0.0)

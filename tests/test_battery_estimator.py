@@ -104,9 +104,11 @@ def test_low_and_critical_warnings_follow_the_soc_with_debounce() -> None:
     assert e is not None and e.low and not e.critical
 
 
-def _sb_motors(time_ms: int, mv: int, ca: int) -> dialect.MAVLink_message:
+def _sb_motors(time_ms: int, mv: int, ca: int, setpoint_ca: int) -> dialect.MAVLink_message:
     """An SB_MOTORS message as the ground station gets it: encoded and decoded by the codec."""
-    msg = dialect.MAVLink_sb_motors_message(time_ms, 0, 0, 32767, 32767, mv, ca, 2)
+    msg = dialect.MAVLink_sb_motors_message(
+        time_ms, setpoint_ca, -setpoint_ca, 32767, 32767, mv, ca, 2
+    )
     (out,) = MavCodec().feed(MavCodec().encode(msg))
     return out
 
@@ -116,12 +118,24 @@ def test_on_message_takes_sb_motors_in_mv_and_ca_timed_by_time_boot_ms() -> None
     by_msg, by_si = BatteryEstimator(p), BatteryEstimator(p)
     hb = dialect.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3)
     for k in range(40):
-        mv, ca = 30400 - 20 * k, 150 * (k > 12)
-        e_msg = by_msg.on_message(_sb_motors(100 * k, mv, ca))
+        mv, ca, sp = 30400 - 20 * k, 150 * (k > 12) + 7, 120 * (k > 20)
+        e_msg = by_msg.on_message(_sb_motors(100 * k, mv, ca, sp))
         assert by_msg.on_message(hb) is e_msg  # other messages leave it as it was
-        e_si = by_si.update(100 * k / 1000.0, mv / 1000.0, ca / 100.0)
+        e_si = by_si.update(100 * k / 1000.0, mv / 1000.0, ca / 100.0, motors_off=sp == 0)
     assert e_msg == e_si
     assert e_msg is not None and e_msg.t == pytest.approx(3.9)
+
+
+def test_motors_off_samples_refine_the_current_zero_and_others_do_not() -> None:
+    est = BatteryEstimator(EstimatorParams.from_pack(PACK))
+    t = _feed_rest(est, 30.0, 0.10)
+    n_rest = round(t / 0.1)  # samples at 0, 0.1, .. 0.9 s; the one at t was a driving sample
+    for k in range(1, 31):  # motors off: the sensor reads 0.16 A of pure offset
+        est.update(t + 0.1 * k, 30.0, 0.16, motors_off=True)
+    assert est.current_offset_a == pytest.approx((0.10 * n_rest + 0.16 * 30) / (n_rest + 30))
+    before = est.current_offset_a
+    est.update(t + 4.0, 29.0, 3.0)  # driving: no information on the zero
+    assert est.current_offset_a == before
 
 
 def test_out_of_order_sample_is_ignored() -> None:

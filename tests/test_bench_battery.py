@@ -34,9 +34,15 @@ def _short() -> Scenario:
     )
 
 
-@pytest.fixture(scope="module", params=[0.95, 1.05], ids=["capacity-5pct", "capacity+5pct"])
-def report(request: pytest.FixtureRequest) -> dict[str, Any]:
-    return bench_battery(_short(), capacity_factor=request.param, r0_factor=1.2)
+@pytest.fixture(scope="module")
+def reports() -> dict[float, dict[str, Any]]:
+    """The bench on the short mission with the estimator's capacity 5 % low and 5 % high."""
+    return {cf: bench_battery(_short(), capacity_factor=cf, r0_factor=1.2) for cf in (0.95, 1.05)}
+
+
+@pytest.fixture(params=[0.95, 1.05], ids=["capacity-5pct", "capacity+5pct"])
+def report(request: pytest.FixtureRequest, reports: dict[float, dict[str, Any]]) -> dict[str, Any]:
+    return reports[request.param]
 
 
 def test_estimator_is_fed_the_sb_motors_telemetry_at_10_hz(report: dict[str, Any]) -> None:
@@ -92,10 +98,12 @@ def _short_toml(tmp_path: Path) -> Path:
     return path
 
 
-def test_wrong_calibration_file_shows_in_the_soc_error(tmp_path: Path, capsys) -> None:
+def test_wrong_calibration_file_shows_in_the_soc_error(
+    tmp_path: Path, capsys, reports: dict[float, dict[str, Any]]
+) -> None:
     """A reading 1 % high (e.g. taken from the wrong pack): the SoC starts several percent high
     (1 % of ~30.2 V over the OCV slope, 4-5.6 V per unit SoC here) and the bench exits 1."""
-    good = bench_battery(_short())["calibration"]
+    good = reports[0.95]["calibration"]  # the same mission, default capacity factor
     wrong = calibrate(good["reference_v"] * 1.01, [good["telemetered_v"]], "wrong")
     cal = tmp_path / "cal.toml"
     cal.write_text(format_calibration(wrong))
