@@ -11,6 +11,8 @@ import io
 import math
 import os
 import socket
+import subprocess
+import time
 import urllib.request
 from pathlib import Path
 
@@ -33,9 +35,11 @@ from groundstation.rerun_view import (
     ViewerProcess,
     ViewError,
     decide_view,
+    free_port,
     has_display,
     open_view,
     recording_id_for,
+    rerun_executable,
     viewer_env,
     web_viewer_url,
 )
@@ -445,6 +449,29 @@ def test_memory_view_yields_rrd_bytes_that_rerun_reads_back(tmp_path):
 # --- the served web viewer (real rerun child on loopback) -----------------------------------
 
 
+def pull_from_proxy(url: str, path: Path, entity: str, want_rows: int = 100) -> list:
+    """Run `rerun URL --save FILE` until FILE holds ``want_rows`` rows of ``entity``."""
+    cmd = [str(rerun_executable()), url, "--save", str(path), "--bind", "127.0.0.1"]
+    cmd += ["--port", str(free_port())]
+    saver = subprocess.Popen(cmd, env=viewer_env(os.environ), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30.0  # a timeout for failing, not a measured time
+        while time.monotonic() < deadline:
+            try:
+                got = rows(read_entities(path)[entity], "Scalars:scalars")
+                if len(got) >= want_rows:
+                    return got
+            except (OSError, KeyError, ValueError):
+                pass  # not written yet, or mid-write
+            time.sleep(0.1)
+        raise AssertionError(f"{entity} never reached {path} through {url}")
+    finally:
+        saver.terminate()
+        saver.wait(timeout=10)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the pulled file is still open
 def test_served_web_viewer_answers_on_loopback_with_analytics_off(tmp_path):
     out = io.StringIO()
     view = open_view(
@@ -467,6 +494,12 @@ def test_served_web_viewer_answers_on_loopback_with_analytics_off(tmp_path):
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as resp:
             assert resp.status == 200
             assert b"re_viewer" in resp.read()
+        # what a viewer connecting to the served proxy receives: a second real rerun process
+        # pulls the stream from it into a file
+        got = pull_from_proxy(
+            view.viewer.grpc_url, tmp_path / "pulled.rrd", "/plots/speed/speed_mps"
+        )
+        assert [r[2][0] for r in got] == [0.1 * i for i in range(100)]
         log = view.viewer.log_text()
         assert "Analytics disabled on CI" in log
         assert f"Listening for gRPC connections on 127.0.0.1:{view.viewer.grpc_port}" in log
