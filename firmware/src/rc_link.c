@@ -123,7 +123,11 @@ static void on_command_long(rc_link *link, rc_ctx *core, const mavlink_message_t
         return;
     }
     link->arm_requested = (uint8_t)arm;
-    if (!arm) {
+    if (arm) {
+        /* An arm command is a fresh request in itself. The latch only stops the MANUAL_CONTROL
+         * stream (whose arm level stays 1) from re-arming a rover that failsafe disarmed. */
+        core->arm_latch = 0;
+    } else {
         link->speed_ref = link->lateral_ref = 0.0f;
     }
     const int status = send_command(link, core, now_us);

@@ -150,6 +150,31 @@ static void test_manual_control_stream_keeps_failsafe_away_and_its_loss_brings_i
     assert_int_equal(b.r.out.mode, RC_MODE_FAILSAFE);
 }
 
+static void test_after_a_failsafe_disarm_only_an_arm_command_arms_again(void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b);
+    bench_run(&b, b.r.p.calibration_s + 0.05);
+    send_arm(&b, 1.0f, ROVER_SYS);
+    send_manual(&b, 0, 0, SB_MANUAL_BUTTON_ENABLE);
+    bench_tick(&b);
+    assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+    /* silence: failsafe, then disarmed once still (at rest: at once after still_time_s) */
+    bench_run(&b, b.r.p.failsafe_timeout_s + b.r.p.still_time_s + 0.2);
+    assert_int_equal(b.r.out.mode, RC_MODE_DISARMED);
+    /* the stream coming back does not re-arm the rover by itself */
+    for (int k = 0; k < 10; ++k) {
+        send_manual(&b, 200, 0, SB_MANUAL_BUTTON_ENABLE);
+        bench_tick(&b);
+        assert_int_equal(b.r.out.mode, RC_MODE_DISARMED);
+    }
+    /* an arm command does, and is acknowledged as accepted */
+    send_arm(&b, 1.0f, ROVER_SYS);
+    bench_tick(&b);
+    assert_int_equal(b.last_ack.result, MAV_RESULT_ACCEPTED);
+    assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+}
+
 static void test_telemetry_streams_at_the_documented_rates(void **state) {
     (void)state;
     bench b;
@@ -301,6 +326,7 @@ int main(void) {
         cmocka_unit_test(test_commands_for_another_system_are_ignored),
         cmocka_unit_test(test_manual_control_sets_the_references_by_the_dialect_mapping),
         cmocka_unit_test(test_manual_control_stream_keeps_failsafe_away_and_its_loss_brings_it),
+        cmocka_unit_test(test_after_a_failsafe_disarm_only_an_arm_command_arms_again),
         cmocka_unit_test(test_telemetry_streams_at_the_documented_rates),
         cmocka_unit_test(test_parameters_list_read_and_set),
         cmocka_unit_test(test_garbage_and_split_frames_are_survived),
