@@ -15,7 +15,7 @@ and, where known, the ground receive time ``gcs_s`` (s since 1970)::
 
 Samples are buffered and sent with ``send_columns`` (every ``max_batch`` samples, every
 ``max_age_s`` of wall time, every ``max_span_s`` of rover time, and on ``close``), so a
-60-minute mission replays in seconds (``bench_rerun_throughput``).
+60-minute mission replays in seconds (``tests/bench/bench_rerun.py``).
 
 Analytics: in rerun 0.41 the native viewer and the web-viewer server skip analytics when the
 environment variable ``CI`` is set (unless ``FORCE_RERUN_ANALYTICS`` is), and the browser-side
@@ -330,6 +330,8 @@ class TelemetryView:
             sinks.append(rr.GrpcSink(self.viewer.grpc_url))
         if self.save_path is not None:
             try:
+                if self.save_path.is_dir():
+                    raise IsADirectoryError("it is a directory")
                 self.save_path.parent.mkdir(parents=True, exist_ok=True)
                 sinks.append(rr.FileSink(self.save_path))
             except (OSError, ValueError) as exc:
@@ -399,15 +401,23 @@ class TelemetryView:
         gcs_s: float | None = None,
     ) -> None:
         """The rover at rover time ``t_s`` (s): position (m), heading about z, shell roll about
-        the lateral axis (rolled distance / R), pendulum forward and lateral angles (rad)."""
+        the lateral axis (rolled distance / R), pendulum forward and lateral angles (rad).
+        A pose with a None or non-finite part is skipped: it cannot be drawn."""
         if not self.enabled:
+            return
+        vals = (x_m, y_m, heading_rad, shell_pitch_rad, pendulum_forward_rad, pendulum_lateral_rad)
+        try:
+            if not all(math.isfinite(v) for v in (t_s, *vals)):
+                return
+        except TypeError:
+            if t_s is not None and all(v is not None for v in vals):
+                raise ViewError(f"log_pose: every part must be a number, got {vals!r}") from None
             return
         g = math.nan if gcs_s is None else float(gcs_s)
         p = self._pose
         p.t.append(float(t_s))
         p.g.append(g)
-        p.v.append((x_m, y_m, heading_rad, shell_pitch_rad, pendulum_forward_rad,
-                    pendulum_lateral_rad))  # fmt: skip
+        p.v.append(vals)
         self._trace.add(float(x_m), float(y_m), float(t_s), g)
         self._note_time(t_s)
         self._maybe_flush(t_s)

@@ -415,6 +415,10 @@ def test_bad_samples_are_one_line_errors_naming_the_problem(tmp_path):
             view.log_series(0.0, speed_mps="fast")
         with pytest.raises(ViewError, match="event level must be one of"):
             view.log_event(0.0, "loud", "x")
+        with pytest.raises(ViewError, match="log_pose: every part must be a number"):
+            view.log_pose(0.0, "x", 0, 0, 0, 0, 0)
+    with pytest.raises(ViewError, match="cannot write") as exc:
+        TelemetryView("r1-x", live="none", save_path=tmp_path)
     with pytest.raises(ViewError, match="recording id is empty"):
         TelemetryView("", live="none")
     blocker = tmp_path / "file"
@@ -422,6 +426,16 @@ def test_bad_samples_are_one_line_errors_naming_the_problem(tmp_path):
     with pytest.raises(ViewError, match="cannot write") as exc:
         TelemetryView("r1-x", live="none", save_path=blocker / "sub" / "x.rrd")
     assert "\n" not in str(exc.value)
+
+
+def test_poses_with_unknown_parts_are_skipped_not_drawn(tmp_path):
+    path = tmp_path / "gaps.rrd"
+    with TelemetryView("r1-gaps", live="none", save_path=path) as view:
+        view.log_pose(0.0, None, 0.0, 0.0, 0.0, 0.0, 0.0)  # no position fix yet
+        view.log_pose(0.04, 0.1, 0.0, float("nan"), 0.0, 0.0, 0.0)
+        view.log_pose(0.08, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0)
+    got = rows(read_entities(path)["/world/rover"], "Transform3D:translation")
+    assert [(r[0], r[2][0][0]) for r in got] == [(80_000_000, pytest.approx(0.2))]
 
 
 def test_no_sink_view_accepts_everything_and_writes_nothing(tmp_path, monkeypatch):
