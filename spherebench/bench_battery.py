@@ -245,7 +245,7 @@ def bench_battery(
         "soc_true": {"start": float(tr["soc"][0]), "end": float(tr["soc"][-1])},
         "mean_current_a": float(np.mean(tr["pack_current_a"])),
         "charge_used_ah": {
-            "estimate": float(out["charge_used_ah"][-1]),
+            "estimate": float(out["charge_used_ah"][-1]) if len(t) else None,
             "true": float(res.summary["charge_used_mah"]) / 1000.0,
         },
         "soc_error_max_pct": err_max(out["soc"]),
@@ -255,8 +255,8 @@ def bench_battery(
         "remaining_error_min_at_50pct_present_draw": err_present,
         "remaining_at_50pct": rem,
         "warnings": {
-            "low_at_end": bool(out["low"][-1]),
-            "critical_at_end": bool(out["critical"][-1]),
+            "low_at_end": bool(len(t) and out["low"][-1]),
+            "critical_at_end": bool(len(t) and out["critical"][-1]),
         },
         "targets": {
             "soc_error_max_pct": TARGET_SOC_ERROR_PCT,
