@@ -48,6 +48,8 @@ from estimator.battery_capacity import CapacityLearner, CapacityParams
 from sim.battery import PackParams
 
 _S_PER_H = 3600.0
+REBOOT_JUMP_S = 1.0
+"""A sample time this far (s) behind the last one means the firmware's clock restarted."""
 
 
 def nominal_current_a() -> float:
@@ -238,7 +240,9 @@ class BatteryEstimator:
                 self._start(now)
             return None
         if self._t_last is not None and now < self._t_last:
-            return self.last  # out of order (a late duplicate): already accounted for
+            if now < self._t_last - REBOOT_JUMP_S:  # time_boot_ms restarted: the rover rebooted
+                self._t_last = now  # keep the state; integrate again from the next sample
+            return self.last  # else out of order (a late duplicate): already accounted for
         if motors_off:
             self._zero_sum += current_a
             self._zero_n += 1

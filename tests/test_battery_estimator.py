@@ -145,6 +145,17 @@ def test_out_of_order_sample_is_ignored() -> None:
     assert est.update(t0 + 0.5, 29.5, 5.0) is e1
 
 
+def test_firmware_reboot_keeps_counting_from_the_new_clock() -> None:
+    est = BatteryEstimator(EstimatorParams.from_pack(PACK))
+    t0 = _feed_rest(est, 30.0)
+    for k in range(1, 101):  # 10 s at 3.6 A before the reboot: 0.01 Ah
+        est.update(t0 + 0.1 * k, 29.5, 3.6)
+    est.update(0.0, 29.5, 3.6)  # time_boot_ms starts again at 0
+    for k in range(1, 101):  # and 10 s more
+        e = est.update(0.1 * k, 29.5, 3.6)
+    assert e is not None and e.charge_used_ah == pytest.approx(0.02, rel=1e-9)
+
+
 def test_calibration_gain_is_reference_over_mean_telemetry_and_round_trips() -> None:
     cal = calibrate(30.12, [29.80, 29.84, 29.82], "DMM")
     assert cal.samples == 3
