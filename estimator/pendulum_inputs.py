@@ -20,7 +20,7 @@ and ``roll`` the lean of the main shaft. World "up" seen by the box is then
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -100,18 +100,31 @@ class EncoderTracker:
         return forward, lateral
 
 
+REST_GYRO_STD_RPS = 0.01
+"""Largest per-axis standard deviation of the gyro (rad/s) over a window that counts as the
+rover at rest, for a late calibration (noise alone: about 0.002 rad/s at 25 Hz)."""
+REST_ACC_TOL = 0.03
+"""Largest relative departure of the mean specific force's magnitude from 1 g at rest."""
+
+
 @dataclass
 class BootCalibration:
-    """Offsets of one IMU from the samples of its first ``window_s`` seconds, rover at rest
-    with the pendulum hanging (motors off, as the firmware's own boot calibration assumes): the
-    mean gyro reading is the zero-rate offset (rad/s) and the mean specific force minus 1 g
-    on +z is the accelerometer zero error (m/s^2; the MPU-6050's +-50 mg is 3 deg of tilt)."""
+    """Offsets of one IMU from ``window_s`` seconds of samples with the rover at rest and the
+    pendulum hanging (motors off, as the firmware's own boot calibration assumes): the mean gyro
+    reading is the zero-rate offset (rad/s) and the mean specific force minus 1 g on +z is the
+    accelerometer zero error (m/s^2; the MPU-6050's +-50 mg is 3 deg of tilt).
+
+    The window is the first ``window_s`` after boot when samples from it arrive. A ground
+    station that joins a rover already running sees none: it then takes the first ``window_s``
+    of samples in which the rover is still (gyro steady within REST_GYRO_STD_RPS, specific
+    force within REST_ACC_TOL of 1 g; ``late`` is True), so it assumes a rover at rest on
+    level ground then, as the boot calibration assumes at boot."""
 
     window_s: float = CALIBRATION_S
+    late: bool = False
+    _acc: list[np.ndarray] = field(default_factory=list)
+    _gyro: list[np.ndarray] = field(default_factory=list)
     _t0: float | None = None
-    _n: int = 0
-    _sum_acc: np.ndarray | None = None
-    _sum_gyro: np.ndarray | None = None
     gyro_bias_rps: np.ndarray | None = None
     acc_bias_mps2: np.ndarray | None = None
 
@@ -125,21 +138,26 @@ class BootCalibration:
         if self.done:
             return True
         if self._t0 is None:
-            self._t0 = 0.0  # the window runs from boot (t = 0), not from the first arrival
-            self._sum_acc, self._sum_gyro = np.zeros(3), np.zeros(3)
+            # the boot window runs from boot (t = 0); joined later: from the first sample
+            self.late = s.t_s >= self.window_s
+            self._t0 = s.t_s if self.late else 0.0
         if s.t_s < self._t0 + self.window_s:
-            self._sum_acc += s.acc_mps2  # type: ignore[operator]
-            self._sum_gyro += s.gyro_rps  # type: ignore[operator]
-            self._n += 1
+            self._acc.append(s.acc_mps2)
+            self._gyro.append(s.gyro_rps)
             return False
-        if self._n == 0:
-            raise ValueError(
-                "pendulum estimator: no IMU sample in the boot calibration window "
-                f"(first {self.window_s:g} s); start the ground station before the rover boots"
-            )
-        self.gyro_bias_rps = self._sum_gyro / self._n  # type: ignore[operator]
-        self.acc_bias_mps2 = self._sum_acc / self._n - np.array([0.0, 0.0, G0_MPS2])  # type: ignore[operator]
-        return True
+        if self._gyro and (not self.late or self._at_rest()):
+            self.gyro_bias_rps = np.mean(self._gyro, axis=0)
+            self.acc_bias_mps2 = np.mean(self._acc, axis=0) - np.array([0.0, 0.0, G0_MPS2])
+            self._acc, self._gyro = [], []
+            return True
+        self.late = True  # moving (or nothing in the boot window): wait for a still window
+        self._t0, self._acc, self._gyro = s.t_s, [s.acc_mps2], [s.gyro_rps]
+        return False
+
+    def _at_rest(self) -> bool:
+        gyro_std = np.std(self._gyro, axis=0)
+        g = float(np.linalg.norm(np.mean(self._acc, axis=0)))
+        return bool(np.all(gyro_std < REST_GYRO_STD_RPS)) and abs(g / G0_MPS2 - 1) < REST_ACC_TOL
 
     def correct(self, s: ImuSample) -> ImuSample:
         """The sample with the offsets removed (call once ``done``)."""

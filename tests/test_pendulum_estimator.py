@@ -220,10 +220,29 @@ def test_every_filter_answers_none_before_its_boot_calibration() -> None:
         assert f.estimate(0.1) is None
 
 
-def test_calibration_without_samples_in_its_window_is_a_one_line_error() -> None:
+def _feed(cal: BootCalibration, t0: float, t1: float, gyro_of_t) -> bool:
+    done = False
+    for k in range(round((t1 - t0) * 25)):
+        t = t0 + k / 25
+        done = cal.add(ImuSample(t, np.array([0.3, -0.2, G0_MPS2 + 0.1]), gyro_of_t(t)))
+    return done
+
+
+def test_a_ground_station_joining_late_calibrates_on_the_first_still_second() -> None:
+    offset = np.array([0.05, -0.02, 0.01])
     cal = BootCalibration()
-    with pytest.raises(ValueError, match="no IMU sample in the boot calibration window"):
-        cal.add(ImuSample(2.0, np.zeros(3), np.zeros(3)))
+    # joins at 20 s while the rover turns (0.3 rad/s swings), then the rover stops at 23 s
+    moving = _feed(cal, 20.0, 23.0, lambda t: offset + np.array([0, 0, 0.3 * math.sin(4 * t)]))
+    assert not moving and cal.late
+    assert _feed(cal, 23.0, 24.5, lambda t: offset)
+    assert cal.gyro_bias_rps == pytest.approx(offset, abs=1e-9)
+    assert cal.acc_bias_mps2 == pytest.approx([0.3, -0.2, 0.1], abs=1e-9)
+
+
+def test_boot_calibration_uses_the_first_second_after_boot() -> None:
+    cal = BootCalibration()
+    assert _feed(cal, 0.0, 1.2, lambda t: np.array([0.01, 0.0, 0.0]))
+    assert not cal.late and cal.gyro_bias_rps == pytest.approx([0.01, 0, 0], abs=1e-12)
 
 
 def test_on_message_takes_real_mavlink_frames() -> None:
