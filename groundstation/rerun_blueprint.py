@@ -1,4 +1,4 @@
-"""The pure half of the Rerun telemetry: entity layout, series, blueprint, geometry, decisions.
+"""The pure half of the Rerun telemetry: layout, series, blueprint, geometry, decisions, buffers.
 
 No recording stream, no I/O, no clock: ``groundstation.rerun_view`` sends what this builds.
 
@@ -337,3 +337,51 @@ def flush_due(
     if n_buffered <= 0:
         return False
     return n_buffered >= max_batch or wall_age_s >= max_age_s or rover_span_s >= max_span_s
+
+
+# --- buffering -----------------------------------------------------------------------------
+
+LEVELS = {
+    "trace": "TRACE",
+    "debug": "DEBUG",
+    "info": "INFO",
+    "warn": "WARN",
+    "warning": "WARN",
+    "error": "ERROR",
+    "critical": "CRITICAL",
+}
+
+
+def level_name(level: str) -> str:
+    """Rerun's TextLog level for ``level`` (trace | debug | info | warn[ing] | error | critical)."""
+    lvl = LEVELS.get(level.lower()) if isinstance(level, str) else None
+    if lvl is None:
+        raise ViewError(f"event level must be one of {', '.join(LEVELS)}, got {level!r}")
+    return lvl
+
+
+def seconds_to_ns(seconds: float | np.ndarray) -> np.ndarray:
+    """Seconds to integer ns, rounded (not truncated: 8.04 s is 8_040_000_000 ns, not ..._999)."""
+    return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+class ColumnBuffer:
+    """Buffered rows of one entity: rover time, gcs time (NaN = unknown) and value columns."""
+
+    def __init__(self, width: int) -> None:
+        """Empty buffer of ``width`` values per row."""
+        self.t: list[float] = []
+        self.g: list[float] = []
+        self.v: list[tuple[float, ...]] = []
+        self.width = width
+
+    def __len__(self) -> int:
+        """Rows buffered."""
+        return len(self.t)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rover times (s), gcs times (s, NaN = unknown) and values (rows x width); empties."""
+        t, g = np.asarray(self.t), np.asarray(self.g)
+        v = np.asarray(self.v, dtype=np.float64).reshape(len(self.t), self.width)
+        self.t, self.g, self.v = [], [], []
+        return t, g, v

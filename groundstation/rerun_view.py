@@ -43,62 +43,22 @@ from typing import IO, Any
 import numpy as np
 import rerun as rr
 
-from groundstation.rerun_blueprint import (
-    EVENTS_PATH,
-    GCS_TIMELINE,
-    MODES,
-    PENDULUM_BOX_HALF_M,
-    PENDULUM_COM_M,
-    PENDULUM_PATH,
-    ROVER_PATH,
-    ROVER_TIMELINE,
-    SERIES,
-    SERIES_BY_KEY,
-    SHELL_PATH,
-    SHELL_RADIUS_M,
-    PathTrace,
-    ViewDecision,
-    ViewError,
-    build_blueprint,
-    decide_view,
-    flush_due,
-    has_display,
-    quat_pendulum,
-    quat_roll_forward,
-    quat_yaw,
-    recording_id_for,
-    shell_meridians,
-    viewer_env,
-    web_viewer_url,
-)
+from groundstation import rerun_blueprint as bp
 
-__all__ = [
-    "MODES",
-    "TelemetryView",
-    "ViewDecision",
-    "ViewError",
-    "ViewerProcess",
-    "decide_view",
-    "has_display",
-    "open_view",
-    "recording_id_for",
-    "viewer_env",
-    "web_viewer_url",
-]
+# re-exported, so a caller needs only this module
+from groundstation.rerun_blueprint import MODES as MODES
+from groundstation.rerun_blueprint import ViewDecision as ViewDecision
+from groundstation.rerun_blueprint import ViewError as ViewError
+from groundstation.rerun_blueprint import decide_view as decide_view
+from groundstation.rerun_blueprint import has_display as has_display
+from groundstation.rerun_blueprint import recording_id_for as recording_id_for
+from groundstation.rerun_blueprint import viewer_env as viewer_env
+from groundstation.rerun_blueprint import web_viewer_url as web_viewer_url
 
 APPLICATION_ID = "spherebench"
 PATH_COLOR = (240, 160, 0)
 SPAWN_GRACE_S = 0.5
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
-LEVELS = {
-    "trace": "TRACE",
-    "debug": "DEBUG",
-    "info": "INFO",
-    "warn": "WARN",
-    "warning": "WARN",
-    "error": "ERROR",
-    "critical": "CRITICAL",
-}
 
 
 # --- I/O edge: the viewer child process -----------------------------------------------------
@@ -242,31 +202,12 @@ class ViewerProcess:
             Path(self.log.name).unlink(missing_ok=True)
 
 
-def _ns(seconds: Any) -> np.ndarray:
-    # Rounded, not truncated: 8.04 s must be 8_040_000_000 ns, not ..._999.
-    return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+def _dur(seconds: Any) -> np.ndarray:
+    return bp.seconds_to_ns(seconds).astype("timedelta64[ns]")
 
 
-# --- the telemetry view ---------------------------------------------------------------------
-
-
-class _Columns:
-    """Buffered rows of one entity: rover time, gcs time (NaN = unknown) and value columns."""
-
-    def __init__(self, width: int) -> None:
-        self.t: list[float] = []
-        self.g: list[float] = []
-        self.v: list[tuple[float, ...]] = []
-        self.width = width
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t, g = np.asarray(self.t), np.asarray(self.g)
-        v = np.asarray(self.v, dtype=np.float64).reshape(len(self.t), self.width)
-        self.t, self.g, self.v = [], [], []
-        return t, g, v
+def _stamp(seconds: Any) -> np.ndarray:
+    return bp.seconds_to_ns(seconds).astype("datetime64[ns]")
 
 
 class TelemetryView:
@@ -309,9 +250,9 @@ class TelemetryView:
         self._clock = clock
         self.viewer = viewer
         self.enabled = live != "none" or self.save_path is not None
-        self._series = {s.key: _Columns(1) for s in SERIES}
-        self._pose = _Columns(6)
-        self._trace = PathTrace()
+        self._series = {s.key: bp.ColumnBuffer(1) for s in bp.SERIES}
+        self._pose = bp.ColumnBuffer(6)
+        self._trace = bp.PathTrace()
         self._buffered = 0
         self._first_t = math.nan
         self._last_flush = clock()
@@ -322,7 +263,7 @@ class TelemetryView:
             return
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
-        blueprint = build_blueprint()
+        blueprint = bp.build_blueprint()
         if live in ("spawn", "web") and self.viewer is None:
             self.viewer = ViewerProcess(live, grpc_port, web_port, viewer_extra_env)
         sinks: list[Any] = []
@@ -355,30 +296,30 @@ class TelemetryView:
     def _log_static(self) -> None:
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        m = shell_meridians(SHELL_RADIUS_M)
+        m = bp.shell_meridians(bp.SHELL_RADIUS_M)
         rec.log(
-            SHELL_PATH,
+            bp.SHELL_PATH,
             rr.LineStrips3D(m, colors=[(220, 40, 40), (120, 170, 230), (120, 170, 230)]),
             static=True,
         )
         rec.log(
-            f"{PENDULUM_PATH}/rod",
+            f"{bp.PENDULUM_PATH}/rod",
             rr.LineStrips3D(
-                [[(0.0, 0.0, 0.0), (0.0, 0.0, -PENDULUM_COM_M)]], colors=[(90, 90, 90)]
+                [[(0.0, 0.0, 0.0), (0.0, 0.0, -bp.PENDULUM_COM_M)]], colors=[(90, 90, 90)]
             ),
             static=True,
         )
         rec.log(
-            f"{PENDULUM_PATH}/mass",
+            f"{bp.PENDULUM_PATH}/mass",
             rr.Boxes3D(
-                centers=[(0.0, 0.0, -PENDULUM_COM_M)],
-                half_sizes=[PENDULUM_BOX_HALF_M],
+                centers=[(0.0, 0.0, -bp.PENDULUM_COM_M)],
+                half_sizes=[bp.PENDULUM_BOX_HALF_M],
                 colors=[(80, 80, 95)],
                 fill_mode="solid",
             ),
             static=True,
         )
-        for s in SERIES:
+        for s in bp.SERIES:
             rec.log(s.path, rr.SeriesLines(names=s.label, colors=[s.color]), static=True)
 
     # --- logging API (values in, nothing back) ---
@@ -437,7 +378,7 @@ class TelemetryView:
             col = series.get(key)
             if col is None:
                 raise ViewError(
-                    f"unknown telemetry series {key!r}; known: {', '.join(SERIES_BY_KEY)}"
+                    f"unknown telemetry series {key!r}; known: {', '.join(bp.SERIES_BY_KEY)}"
                 )
             if value is None:
                 continue
@@ -457,27 +398,25 @@ class TelemetryView:
     def log_event(self, t_s: float, level: str, text: str, *, gcs_s: float | None = None) -> None:
         """A line in the event log at rover time ``t_s`` (s); ``level``: trace | debug | info |
         warn | error | critical. Sent at once (events are rare)."""
-        lvl = LEVELS.get(level.lower())
-        if lvl is None:
-            raise ViewError(f"event level must be one of {', '.join(LEVELS)}, got {level!r}")
+        lvl = bp.level_name(level)
         if not self.enabled:
             return
         self._set_time(float(t_s), gcs_s)
-        self.rec.log(EVENTS_PATH, rr.TextLog(text, level=lvl))
+        self.rec.log(bp.EVENTS_PATH, rr.TextLog(text, level=lvl))
 
     def _set_time(self, t_s: float, gcs_s: float | None) -> None:
-        self.rec.set_time(ROVER_TIMELINE, duration=_ns(t_s).astype("timedelta64[ns]"))
+        self.rec.set_time(bp.ROVER_TIMELINE, duration=_dur(t_s))
         if gcs_s is None:
-            self.rec.disable_timeline(GCS_TIMELINE)
+            self.rec.disable_timeline(bp.GCS_TIMELINE)
         else:
-            self.rec.set_time(GCS_TIMELINE, timestamp=_ns(gcs_s).astype("datetime64[ns]"))
+            self.rec.set_time(bp.GCS_TIMELINE, timestamp=_stamp(gcs_s))
 
     # --- batching ---
 
     def _maybe_flush(self, t_s: float) -> None:
         span = t_s - self._first_t if math.isfinite(self._first_t) else 0.0
         age = self._clock() - self._last_flush
-        if flush_due(self._buffered, age, span, self.max_batch, self.max_age_s, self.max_span_s):
+        if bp.flush_due(self._buffered, age, span, self.max_batch, self.max_age_s, self.max_span_s):
             self.flush()
 
     def _send(
@@ -487,18 +426,16 @@ class TelemetryView:
         for mask in (known, ~known):
             if not mask.any():
                 continue
-            idx = [rr.TimeColumn(ROVER_TIMELINE, duration=_ns(t[mask]).astype("timedelta64[ns]"))]
+            idx = [rr.TimeColumn(bp.ROVER_TIMELINE, duration=_dur(t[mask]))]
             if mask is known:
-                idx.append(
-                    rr.TimeColumn(GCS_TIMELINE, timestamp=_ns(g[mask]).astype("datetime64[ns]"))
-                )
+                idx.append(rr.TimeColumn(bp.GCS_TIMELINE, timestamp=_stamp(g[mask])))
             self.rec.send_columns(path, indexes=idx, columns=columns(mask))
 
     def flush(self) -> None:
         """Send everything buffered now (the stream's own batcher then writes it out)."""
         if not self.enabled or self._closed:
             return
-        for s in SERIES:
+        for s in bp.SERIES:
             col = self._series[s.key]
             if len(col):
                 t, g, v = col.take()
@@ -506,24 +443,24 @@ class TelemetryView:
         if len(self._pose):
             t, g, v = self._pose.take()
             x, y, head, pitch, fwd, lat = v.T
-            xyz = np.stack([x, y, np.full_like(x, SHELL_RADIUS_M)], axis=-1)
+            xyz = np.stack([x, y, np.full_like(x, bp.SHELL_RADIUS_M)], axis=-1)
             q_yaw, q_roll, q_pend = (
-                quat_yaw(head),
-                quat_roll_forward(pitch),
-                quat_pendulum(fwd, lat),
+                bp.quat_yaw(head),
+                bp.quat_roll_forward(pitch),
+                bp.quat_pendulum(fwd, lat),
             )
             self._send(
-                ROVER_PATH,
+                bp.ROVER_PATH,
                 t,
                 g,
                 lambda m: rr.Transform3D.columns(translation=xyz[m], quaternion=q_yaw[m]),
             )
-            self._send(SHELL_PATH, t, g, lambda m: rr.Transform3D.columns(quaternion=q_roll[m]))
-            self._send(PENDULUM_PATH, t, g,
+            self._send(bp.SHELL_PATH, t, g, lambda m: rr.Transform3D.columns(quaternion=q_roll[m]))
+            self._send(bp.PENDULUM_PATH, t, g,
                        lambda m: rr.Transform3D.columns(quaternion=q_pend[m]))  # fmt: skip
         for up in self._trace.take_updates(self.path_dt_s):
             strips = [np.column_stack([p, np.zeros(len(p))]) for p in up.strips]
-            self._send(PathTrace.segment_path(up.index), up.t_s, up.gcs_s,
+            self._send(bp.PathTrace.segment_path(up.index), up.t_s, up.gcs_s,
                        lambda m, s=strips: rr.LineStrips3D.columns(
                            strips=[x for x, k in zip(s, m, strict=True) if k],
                            colors=[PATH_COLOR] * int(m.sum())))  # fmt: skip
