@@ -11,16 +11,21 @@ boot, so for each downlink frame that carries it, ``t_us - 1000 * time_boot_ms``
 of sim t = 0 plus that frame's delivery delay. The smallest such value over the log is taken as
 the epoch (``time_boot_ms`` unwrapped across the 32-bit µs wrap at 71.6 min); over 10 s and more
 of log a rate other than 1 (a twin run at ``--rate X``) is fitted from the first and last
-frames. The estimate is late by the fastest delivery seen (ms on loopback), so the recorded
-commands land up to a firmware tick early. A log made in lockstep (``spherebench record-tlog``)
-carries its exact epoch in the sidecar (``clock.time_base = "sim"``), which is used instead.
+frames. The estimate is late by the fastest delivery seen (one 10 ms firmware tick through the
+NRF24 model), so the recorded commands land up to a tick early. A log made in lockstep
+(``spherebench record-tlog``) carries its exact epoch in the sidecar (``clock.time_base =
+"sim"``), which is used instead.
 
 What to expect: a lockstep log resims to zero departure, frame for frame (the twin, sensor
 noise, radio losses and firmware are deterministic for a seed). A live log (paced twin, Zenoh)
-does not: its commands reached the rover after wall-clock delays that are not in the log, so
-they land a tick or so off, the radio model's losses fall on different packets, and the
-telemetry departs by about the sensor-noise level (a few cm/s, tenths of a degree) rather
-than zero; the default thresholds allow for that and flag a firmware that flies differently.
+does not: its commands reached the rover after wall-clock delays that are not in the log, so a
+reference step lands a tick or so off and the radio model's losses fall on different packets.
+Measured on four 30 s live demo missions (``python -m spherebench.mission_cli record-live``,
+twin + bridge on loopback, then resim): speed RMS 0 - 0.008 m/s (max 0.04), forward angle
+RMS <= 0.25 deg, lateral <= 0.08 deg, current setpoints RMS <= 0.1 A (single-tick peaks to
+1.2 A), pack voltage <= 0.01 V, heading <= 0.4 deg, spin angle 0.06 - 0.09 rad (integrated:
+grows with the mission, so reported without a limit). The thresholds (THRESHOLDS) sit 3 - 6x
+above that and well below what a changed gain does (a 1 A current limit: speed RMS 0.2 m/s).
 """
 
 from __future__ import annotations
@@ -48,10 +53,14 @@ THRESHOLDS: dict[str, float] = {
     "current2_a": 0.3,
     "pack_voltage_v": 0.1,
     "roll_rad": math.radians(2.0),
-    "pitch_rad": math.radians(10.0),
-    "yaw_rad": math.radians(10.0),
 }
 """RMS departure allowed per signal (SI units, rad for angles) before resim flags it."""
+INTEGRATED = ("pitch_rad", "yaw_rad")
+"""ATTITUDE pitch (the shell's spin angle) and yaw (integrated heading) are integrals: their
+departure grows with the mission's length on any log that is not exactly reproducible, so they
+are reported without a limit unless one is given (``--threshold pitch_rad=...``)."""
+SIGNALS = (*THRESHOLDS, *INTEGRATED)
+"""Every signal compared."""
 ANGLES = frozenset({"roll_rad", "pitch_rad", "yaw_rad"})
 """Signals compared modulo 2 pi."""
 MIN_COVERAGE = 0.9
@@ -138,7 +147,7 @@ def extract_telemetry(msgs: Iterable[Message]) -> Telemetry:
     """SB_PENDULUM speed / forward / lateral, SB_MOTORS current setpoints, measured currents
     (when the drivers report them), pack voltage and mode, and
     ATTITUDE from downlink messages in arrival order (pure; SI units, rad)."""
-    sig: dict[str, dict[float, float]] = {k: {} for k in THRESHOLDS}
+    sig: dict[str, dict[float, float]] = {k: {} for k in SIGNALS}
     modes: list[tuple[float, int]] = []
     wraps, prev = 0, None
     for m in msgs:
@@ -201,17 +210,20 @@ def compare(
         rms = math.sqrt(sum(d * d for d in diffs) / len(diffs)) if diffs else None
         peak = max((abs(d) for d in diffs), default=None)
         coverage = len(common) / len(rec) if rec else None
-        ok = (not rec) or (
+        limit = th.get(name)
+        ok: bool | None = (not rec) or (
             rms is not None
-            and rms <= th[name]
+            and (limit is None or rms <= limit)
             and coverage is not None
             and coverage >= MIN_COVERAGE
         )
+        if limit is None and rec:
+            ok = None if rms is not None and (coverage or 0.0) >= MIN_COVERAGE else False
         out["signals"][name] = {
             "n_recorded": len(rec), "n_new": len(cur), "n_common": len(common),
-            "coverage": coverage, "rms": rms, "max": peak, "threshold_rms": th[name], "ok": ok,
+            "coverage": coverage, "rms": rms, "max": peak, "threshold_rms": limit, "ok": ok,
         }  # fmt: skip
-        out["ok"] = out["ok"] and ok
+        out["ok"] = out["ok"] and ok is not False
     rec_modes, new_modes = recorded.modes, _in_window(new.modes, recorded)
     rec_seq = [m for _, m in rec_modes]
     new_seq = [m for _, m in new_modes]
@@ -361,9 +373,11 @@ def format_resim(report: dict[str, Any]) -> list[str]:
             continue
         rms = "-" if s["rms"] is None else f"{s['rms']:.4g}"
         peak = "-" if s["max"] is None else f"{s['max']:.4g}"
+        limit = "-" if s["threshold_rms"] is None else f"{s['threshold_rms']:.4g}"
+        verdict = {True: "ok", False: "DEPARTS", None: "(integrated: no limit)"}[s["ok"]]
         lines.append(
             f"  {name:16s} {s['n_common']:6d} {s['coverage']:6.0%} {rms:>10s} {peak:>10s} "
-            f"{s['threshold_rms']:10.4g} {'ok' if s['ok'] else 'DEPARTS'}"
+            f"{limit:>10s} {verdict}"
         )
     m = report["modes"]
     shift = (
@@ -375,6 +389,8 @@ def format_resim(report: dict[str, Any]) -> list[str]:
 
 
 __all__ = [
+    "INTEGRATED",
+    "SIGNALS",
     "THRESHOLDS",
     "ClockMap",
     "MissionLogError",

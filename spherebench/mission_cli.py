@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.mission_log import MissionLog, MissionLogError
-from groundstation.resim import THRESHOLDS, ResimError, format_resim, parse_overrides, resim
+from groundstation.resim import SIGNALS, ResimError, format_resim, parse_overrides, resim
 
 
 def cmd_resim(args: argparse.Namespace) -> int:
@@ -32,7 +32,7 @@ def cmd_resim(args: argparse.Namespace) -> int:
             PARAM_NAMES,
             "see sim/firmware.py",
         )
-        limits = parse_overrides(args.threshold, "--threshold", THRESHOLDS)
+        limits = parse_overrides(args.threshold, "--threshold", SIGNALS)
         bad = [k for k, v in limits.items() if v < 0]
         if bad:
             raise ResimError(f"--threshold {bad[0]}: must be >= 0")
@@ -63,7 +63,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     )  # fmt: skip
     r.add_argument(
         "--threshold", action="append", default=[], metavar="SIGNAL=RMS",
-        help=f"RMS departure allowed for a signal ({', '.join(THRESHOLDS)}), repeatable",
+        help=f"RMS departure allowed for a signal ({', '.join(SIGNALS)}), repeatable",
     )  # fmt: skip
     r.set_defaults(func=cmd_resim)
 
@@ -106,7 +106,81 @@ def bench_writer(n_frames: int = 720_000) -> list[str]:
     return lines
 
 
-if __name__ == "__main__":  # uv run python -m spherebench.mission_cli bench-writer [N]
-    if sys.argv[1:2] != ["bench-writer"]:
-        sys.exit("usage: python -m spherebench.mission_cli bench-writer [N_FRAMES]")
-    print("\n".join(bench_writer(*(int(a) for a in sys.argv[2:3]))))
+def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> dict[str, Any]:
+    """A live mission for resim to measure against: ``spherebench twin`` (demo, paced at 1x)
+    and ``spherebench bridge`` as processes on loopback Zenoh, and here a ground station on
+    the wall clock (the demo's scripted operator) publishing on gcs/tx and recording both
+    ways with MissionLogWriter, as a live ground station does; returns the final sidecar."""
+    import subprocess
+    import threading
+    import time
+
+    from bridge.session import Keys, ZenohOptions, free_loopback_ports, open_session
+    from groundstation.mission_log import MissionLogWriter, MissionMeta, scenario_record
+    from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
+    from sim.firmware import default_params
+    from sim.scenario import Schedule, load_scenario
+    from sim.sil import ScriptedOperator
+
+    sc = load_scenario("demo")
+    twin_port, bridge_port = free_loopback_ports(2)
+    cli = [sys.executable, "-m", "spherebench.cli"]
+    procs = [
+        subprocess.Popen([*cli, "twin", "--rover", rover, "--scenario", "demo", "--listen",
+                          f"tcp/127.0.0.1:{twin_port}"]),
+        subprocess.Popen([*cli, "bridge", "--rover", rover, "--endpoint", "twin", "--listen",
+                          f"tcp/127.0.0.1:{bridge_port}", "--connect",
+                          f"tcp/127.0.0.1:{twin_port}"]),
+    ]  # fmt: skip
+    session = open_session(ZenohOptions(connect=(f"tcp/127.0.0.1:{bridge_port}",)))
+    keys = Keys(rover)
+    meta = MissionMeta(rover, "twin", time.time(), scenario_record(sc), sc.seed)
+    writer = MissionLogWriter(out, meta)
+    lateral_max = default_params()["lateral_max_rad"]
+    op = ScriptedOperator(Schedule(sc.drive.reference), sc.drive.command_period, lateral_max, 1)
+    lock = threading.Lock()
+    down, up = MavCodec(), MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+    t0 = time.monotonic()
+
+    def on_rx(sample: Any) -> None:
+        data = sample.payload.to_bytes()
+        with lock:
+            now_us = time.time_ns() // 1000
+            for msg in down.feed(data):
+                writer.write(now_us, bytes(msg.get_msgbuf()))
+            op.from_rover(data, time.monotonic() - t0)
+
+    sub = session.declare_subscriber(keys.gcs_rx, on_rx)
+    pub = session.declare_publisher(keys.gcs_tx)
+    try:
+        while time.monotonic() - t0 < seconds:
+            with lock:
+                data = op.to_rover(time.monotonic() - t0)
+                now_us = time.time_ns() // 1000
+                for msg in up.feed(data):
+                    writer.write(now_us, bytes(msg.get_msgbuf()))
+                writer.maybe_flush(now_us)
+            if data:
+                pub.put(data)
+            time.sleep(0.005)
+    finally:
+        sub.undeclare()
+        pub.undeclare()
+        with lock:
+            side = writer.close()
+        session.close()
+        for p in procs:
+            p.terminate()
+            p.wait(10)
+    return side
+
+
+if __name__ == "__main__":
+    # uv run python -m spherebench.mission_cli bench-writer [N]
+    # uv run python -m spherebench.mission_cli record-live FILE.tlog [SECONDS]
+    if sys.argv[1:2] == ["bench-writer"]:
+        print("\n".join(bench_writer(*(int(a) for a in sys.argv[2:3]))))
+    elif sys.argv[1:2] == ["record-live"] and len(sys.argv) in (3, 4):
+        print(record_live(Path(sys.argv[2]), *(float(a) for a in sys.argv[3:4]))["frames"])
+    else:
+        sys.exit("usage: python -m spherebench.mission_cli bench-writer [N] | record-live FILE [S]")
