@@ -103,8 +103,9 @@ class EncoderTracker:
 REST_GYRO_STD_RPS = 0.01
 """Largest per-axis standard deviation of the gyro (rad/s) over a window that counts as the
 rover at rest, for a late calibration (noise alone: about 0.002 rad/s at 25 Hz)."""
-REST_ACC_TOL = 0.03
-"""Largest relative departure of the mean specific force's magnitude from 1 g at rest."""
+REST_ACC_TOL = 0.1
+"""Largest relative departure of the mean specific force's magnitude from 1 g at rest (the
+MPU-6050's +-3 % scale and +-50 mg zero errors together reach 8 %)."""
 
 
 @dataclass

@@ -308,13 +308,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bbat.add_argument("--json", action="store_true")
     bbat.set_defaults(func=cmd_bench_battery)
-
-    from spherebench.live import add_parsers
-
     from spherebench.bench_estimator import add_parsers as add_bench_estimator
 
     add_bench_estimator(bsub)
+
+    from spherebench.live import add_parsers
+
     add_parsers(sub)
+    from spherebench.gcs_cli import add_parsers as add_gcs_parsers
+
+    add_gcs_parsers(sub)
     from spherebench import mission_cli
 
     mission_cli.add_parsers(sub)

@@ -1,0 +1,143 @@
+"""The ground station on Zenoh: the thin edge between the bridge's keys and
+``groundstation.station.GroundStation``.
+
+Keys of rover R (bridge.session.Keys): frames out on ``gcs/tx`` (one sample per step's
+frames), frames in on ``gcs/rx``; ``bridge/status`` tells it which endpoint the bridge routes
+to (a switch becomes an event); ``twin/truth`` (only a twin sends it) lets it score its own
+pendulum estimate. Zenoh delivers in its own threads; the callbacks only queue, and one loop
+in the caller's thread does everything else every LOOP_PERIOD_S of wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from bridge.session import Keys, undeclare_all
+from bridge.twin_link import parse_truth
+from groundstation.station import GroundStation
+
+LOOP_PERIOD_S = 0.01
+"""Wall time between two passes of the loop (100 Hz: the 25 Hz MANUAL_CONTROL is scheduled
+by the session on its own period; this only bounds its jitter)."""
+
+
+class ZenohGroundStation:
+    """``station`` on the keys of ``rover`` over an open Zenoh ``session``."""
+
+    def __init__(
+        self,
+        session: Any,
+        rover: str,
+        station: GroundStation,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """Declares the subscribers and the publisher now; ``close()`` undeclares them."""
+        import zenoh
+
+        self.keys = Keys(rover)
+        self.station = station
+        self.clock = clock
+        self._rx: queue.SimpleQueue[tuple[float, bytes]] = queue.SimpleQueue()
+        self._status: queue.SimpleQueue[dict] = queue.SimpleQueue()
+        self._truth: queue.SimpleQueue[dict[str, float]] = queue.SimpleQueue()
+        self._pub = session.declare_publisher(
+            self.keys.gcs_tx, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._entities: list[Any] = [
+            self._pub,
+            session.declare_subscriber(self.keys.gcs_rx, self._on_rx),
+            session.declare_subscriber(self.keys.status, self._on_status),
+            session.declare_subscriber(self.keys.twin_truth, self._on_truth),
+        ]
+        self.endpoint: str | None = None
+        self.peer_alive: bool | None = None
+        self.bridge_seen = False
+        self.bytes_up = 0
+
+    def _on_rx(self, sample: Any) -> None:
+        self._rx.put((self.clock(), sample.payload.to_bytes()))
+
+    def _on_status(self, sample: Any) -> None:
+        try:
+            self._status.put(json.loads(sample.payload.to_string()))
+        except ValueError:
+            pass  # not a bridge status: ignored
+
+    def _on_truth(self, sample: Any) -> None:
+        t = parse_truth(sample.payload.to_bytes())
+        if t is not None:
+            self._truth.put(t)
+
+    def step(self) -> None:
+        """One pass: everything received since the last pass, then the input and the session,
+        and what they send."""
+        st = self.station
+        while True:
+            try:
+                t_rx, data = self._rx.get_nowait()
+            except queue.Empty:
+                break
+            st.on_downlink(data, t_rx)
+        while True:
+            try:
+                st.on_truth(self._truth.get_nowait())
+            except queue.Empty:
+                break
+        while True:
+            try:
+                self._bridge_status(self._status.get_nowait())
+            except queue.Empty:
+                break
+        now = self.clock()
+        out = st.step(now)
+        if out:
+            self._pub.put(out)
+            self.bytes_up += len(out)
+        log = st.parts.log
+        if log is not None:
+            st.guard("log", log.maybe_flush, st.parts.wall_us(now))
+
+    def _bridge_status(self, status: dict) -> None:
+        now = self.clock()
+        ep, alive = status.get("endpoint"), status.get("peer_alive")
+        if not self.bridge_seen:
+            self.bridge_seen = True
+            self.station.event(now, "info", f"bridge up, routing to {ep}")
+        elif ep != self.endpoint:
+            self.station.event(now, "warn", f"endpoint switched: {self.endpoint} -> {ep}")
+        if alive != self.peer_alive and self.peer_alive is not None:
+            state = "answering" if alive else "silent"
+            self.station.event(now, "info" if alive else "warn", f"{ep} is {state}")
+        self.endpoint, self.peer_alive = ep, alive
+
+    def run(
+        self,
+        stop: threading.Event,
+        duration_s: float | None = None,
+        until: Callable[[float], bool] | None = None,
+    ) -> None:
+        """Loop until ``stop`` is set, ``duration_s`` of wall time passed, or ``until(now)``
+        says so (a finished script)."""
+        start = self.clock()
+        next_t = start
+        while not stop.is_set():
+            self.step()
+            now = self.clock()
+            if duration_s is not None and now - start >= duration_s:
+                break
+            if until is not None and until(now):
+                break
+            next_t += LOOP_PERIOD_S
+            if next_t < now:
+                next_t = now  # behind: no burst of catch-up passes
+            stop.wait(max(0.0, next_t - now))
+
+    def close(self) -> None:
+        """Undeclare the keys (the Zenoh session stays open)."""
+        entities, self._entities = self._entities, []
+        undeclare_all(entities)

@@ -1,0 +1,308 @@
+"""``spherebench gcs`` and ``spherebench replay``: the ground station, live and from a log.
+
+    spherebench gcs --rover R [--joystick | --keyboard | --script FILE] [--mapping FILE]
+                    [--save FILE.rrd] [--viewer auto|spawn|web|none] [--log FILE.tlog]
+                    [--mavlink-out udpout:HOST:PORT] [--connect EP]... [--duration S] [--json]
+    spherebench replay FILE.tlog [--speed X] [--from S] [--fast] [--save FILE.rrd]
+                    [--viewer ...] [--json]
+
+The live ground station connects to the bridge (default tcp/127.0.0.1:7448), sends the
+operator's input as MAVLink (groundstation.session), and shows, estimates and logs what comes
+back (groundstation.station). Every mission is logged (default missions/R-<UTC>.tlog with its
+sidecar). A bad flag value, a missing joystick without a fallback, or a bridge endpoint that
+cannot be opened is one line on stderr and exit 2; SIGINT / SIGTERM end it cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from bridge.session import BRIDGE_DEFAULT_LISTEN, SessionError, ZenohOptions, open_session
+from groundstation.station import Event, GroundStation, StationParts
+from spherebench.output import finite_json
+
+MISSIONS_DIR = Path("missions")
+"""Where missions are logged unless --log says otherwise."""
+
+
+def _print_event(ev: Event) -> None:
+    print(f"gcs: [{ev.level}] {ev.text}", file=sys.stderr, flush=True)
+
+
+def pendulum_filter() -> Any:
+    """The ground's pendulum-angle filter (estimator.pendulum.PendulumKalman)."""
+    from estimator.pendulum import PendulumKalman
+
+    return PendulumKalman()
+
+
+def battery_estimator() -> Any:
+    """The ground's battery estimator with the pack's datasheet model (thesis table 3.6)."""
+    from estimator.battery import BatteryEstimator, EstimatorParams
+
+    return BatteryEstimator(EstimatorParams.from_pack())
+
+
+def open_station(
+    args: argparse.Namespace,
+    rover: str,
+    started_unix: float,
+    with_session: bool,
+    log: Any = None,
+) -> GroundStation:
+    """A GroundStation with the parts the flags ask for (view, forwarder, estimators)."""
+    from groundstation.mavlink_out import open_mavlink_out
+    from groundstation.rerun_view import open_view, recording_id_for
+
+    view = open_view(args.viewer, args.save, recording_id=recording_id_for(rover, started_unix))
+    parts = StationParts(
+        view=view,
+        log=log,
+        forward=open_mavlink_out(getattr(args, "mavlink_out", None)),
+        pendulum=pendulum_filter(),
+        battery=battery_estimator(),
+        on_event=_print_event,
+        wall_us=lambda now: round((now - _MONO0 + _WALL0) * 1e6),
+    )
+    session = None
+    if with_session:
+        from groundstation.session import GcsSession
+
+        session = GcsSession()
+    return GroundStation(session, parts)
+
+
+_MONO0 = time.monotonic()
+_WALL0 = time.time()
+
+
+def close_station(station: GroundStation) -> None:
+    """Close the parts that hold resources (input, view, forwarder, log)."""
+    p = station.parts
+    for part in (p.input, p.view, p.forward):
+        if part is not None:
+            try:
+                part.close()
+            except Exception as exc:  # closing must not hide the mission's result
+                print(f"gcs: closing {type(part).__name__}: {exc}", file=sys.stderr)
+    if p.log is not None:
+        p.log.close()
+
+
+def _input(args: argparse.Namespace) -> Any:
+    from groundstation.operator_input import open_input
+
+    kind = "script" if args.script else "keyboard" if args.keyboard else "joystick"
+    opened = open_input(
+        kind, mapping=args.mapping, joystick_index=args.joystick_index, script=args.script,
+        stream=sys.stderr,
+    )  # fmt: skip
+    if opened.notice:
+        print(f"gcs: {opened.notice}", file=sys.stderr)
+    print(f"gcs: input: {opened.source.describe()}", file=sys.stderr)
+    return opened.source
+
+
+def _mission_log(args: argparse.Namespace, rover: str, started: float, endpoint: str) -> Any:
+    from groundstation.mission_log import MissionLogWriter, MissionMeta
+
+    if args.no_log:
+        return None
+    path = (
+        Path(args.log)
+        if args.log
+        else MISSIONS_DIR / (time.strftime(f"{rover}-%Y%m%dT%H%M%SZ.tlog", time.gmtime(started)))
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = MissionMeta(rover=rover, endpoint=endpoint, started_unix=started)
+    print(f"gcs: logging every frame to {path} (+ {path.name}.json)", file=sys.stderr)
+    return MissionLogWriter(path, meta)
+
+
+def _one_line_errors(command: str, fn: Any) -> Any:
+    """``fn(args)`` with a bad value, file, device or endpoint reported as one line, exit 2."""
+    from bridge.endpoint import EndpointError
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except (ValueError, OSError, SessionError, EndpointError) as exc:
+            print(f"spherebench {command}: {exc}", file=sys.stderr)
+            return 2
+
+    run.__doc__ = fn.__doc__
+    return run
+
+
+def cmd_gcs(args: argparse.Namespace) -> int:
+    """``spherebench gcs``: drive rover ``--rover`` through the bridge until the script ends,
+    ``--duration`` passes or SIGINT / SIGTERM."""
+    from bridge.session import check_rover
+    from groundstation.app import ZenohGroundStation
+    from spherebench.live import _stop_on_signals
+
+    rover = check_rover(args.rover)
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    connect = tuple(args.connect or (BRIDGE_DEFAULT_LISTEN,))
+    options = ZenohOptions(tuple(args.listen or ()), connect, args.multicast_scouting)
+    started = time.time()
+    source = _input(args)
+    station: GroundStation | None = None
+    zs = None
+    try:
+        log = _mission_log(args, rover, started, f"zenoh {', '.join(connect)}")
+        station = open_station(args, rover, started, with_session=True, log=log)
+        station.parts.input = source
+        zs = open_session(options)
+        print(f"gcs: {rover}: {options.describe()}", file=sys.stderr)
+        app = ZenohGroundStation(zs, rover, station)
+        stop = threading.Event()
+        until = source.finished if hasattr(source, "finished") else None
+        with _stop_on_signals(stop):
+            app.run(stop, args.duration, until)
+        app.close()
+    finally:
+        if station is not None:
+            close_station(station)
+        else:
+            source.close()
+        if zs is not None:
+            zs.close()
+    _report(station.summary(), args.json)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``spherebench replay``: a mission log through the ground station as if live."""
+    from groundstation.replay import replay_into
+    from spherebench.live import _stop_on_signals
+
+    path = Path(args.tlog)
+    started = time.time()
+    station = open_station(args, "replay", started, with_session=True)
+    progress = _replay_progress(not args.json)
+    stop = threading.Event()
+    wall0 = time.monotonic()
+    try:
+        with _stop_on_signals(stop):
+            status = replay_into(
+                station, path, args.speed, args.from_s, args.fast, stop, progress.update
+            )
+    finally:
+        progress.close()
+        close_station(station)
+    summary = station.summary()
+    summary["replay"] = {
+        "path": str(path),
+        "played_frames": status["played"],
+        "length_s": status["length_s"],
+        "wall_s": time.monotonic() - wall0,
+        "problem": status["problem"],
+    }
+    _report(summary, args.json)
+    return 0
+
+
+class _replay_progress:  # noqa: N801 - used like a function
+    """A tqdm bar over the log's recorded seconds (stderr, only on a terminal)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.bar: Any = None
+        self.enabled = enabled and sys.stderr.isatty()
+        self.done = 0
+
+    def update(self, pos_s: float, length_s: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(length_s), unit="log s", file=sys.stderr, leave=False)
+        n = int(pos_s) - self.done
+        if n > 0:
+            self.bar.update(n)
+            self.done += n
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _report(summary: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(finite_json(summary), indent=2))
+        return
+    print("\n".join(format_summary(summary)))
+
+
+def format_summary(s: dict) -> list[str]:
+    """The human summary of a mission: distance, top speed, estimator RMS, battery, link."""
+
+    def f(x: float | None, fmt: str, unit: str) -> str:
+        return "n/a" if x is None else f"{x:{fmt}} {unit}"
+
+    est, bat = s["estimator"], s["battery"] or {}
+    lines = [
+        f"mission: {f(s['rover_time_s'], '.1f', 's')} of rover time, mode {s['mode']}",
+        f"  distance {f(s['distance_m'], '.2f', 'm')}, top speed "
+        f"{f(s['top_speed_mps'], '.2f', 'm/s')}",
+        f"  pendulum estimate vs twin truth: RMS {f(est['rms_deg'], '.2f', 'deg')}, max "
+        f"{f(est['max_deg'], '.2f', 'deg')} ({est['truth']})",
+        f"  battery: SoC {f(bat.get('soc_pct'), '.1f', '%')}, charge used "
+        f"{f(bat.get('charge_used_ah'), '.3f', 'Ah')}, remaining "
+        f"{f(bat.get('remaining_min'), '.0f', 'min')} at the present draw, "
+        f"{f(bat.get('remaining_nominal_min'), '.0f', 'min')} at the nominal mix",
+        f"  frames: {s['frames']['up']} up, {s['frames']['down']} down, "
+        f"{s['frames']['bad_crc']} bad CRC; {len(s['events'])} events",
+    ]
+    link = s.get("link")
+    if link:
+        lines.append(f"  link: {link.get('state', link)}")
+    return lines
+
+
+def add_parsers(sub: Any) -> None:
+    """The ``gcs`` and ``replay`` subcommands, added to ``spherebench``'s subparsers."""
+    from groundstation.mavlink_out import add_mavlink_out_argument
+    from groundstation.rerun_blueprint import MODES
+    from spherebench.live import add_zenoh_arguments
+
+    views = [m for m in MODES if m != "memory"]
+    g = sub.add_parser("gcs", help="the ground station: drive, watch, estimate, log")
+    g.add_argument("--rover", required=True, help="rover name (the <rover> of the Zenoh keys)")
+    src = g.add_mutually_exclusive_group()
+    src.add_argument("--joystick", action="store_true", help="drive by joystick (default)")
+    src.add_argument("--keyboard", action="store_true", help="drive by keyboard (a terminal)")
+    src.add_argument("--script", metavar="FILE.toml", help="scripted input, headless")
+    g.add_argument("--mapping", metavar="FILE.toml", help="joystick mapping (default gamepad)")
+    g.add_argument("--joystick-index", type=int, default=0, help="SDL joystick index")
+    g.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
+    g.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
+    g.add_argument("--log", metavar="FILE.tlog", help="mission log (default missions/)")
+    g.add_argument("--no-log", action="store_true", help="do not log the mission")
+    add_mavlink_out_argument(g)
+    g.add_argument("--duration", type=float, help="stop after this many seconds")
+    g.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_zenoh_arguments(g, "nothing", BRIDGE_DEFAULT_LISTEN)
+    g.set_defaults(func=_one_line_errors("gcs", cmd_gcs))
+
+    r = sub.add_parser("replay", help="a mission log through the ground station, as live")
+    r.add_argument("tlog", metavar="FILE.tlog", help="the mission log")
+    r.add_argument("--speed", type=float, default=1.0, help="x recorded pace (default 1)")
+    r.add_argument("--from", dest="from_s", type=float, default=0.0, help="start at S s")
+    r.add_argument("--fast", action="store_true", help="as fast as possible, unpaced")
+    r.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
+    r.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
+    add_mavlink_out_argument(r)
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r.set_defaults(func=_one_line_errors("replay", cmd_replay))
+
+
+__all__ = ["SessionError", "add_parsers", "cmd_gcs", "cmd_replay", "format_summary"]
