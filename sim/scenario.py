@@ -17,6 +17,7 @@ from typing import Any
 from sim.scenario_model import (  # noqa: F401  re-exported: the scenario's public types
     DRIVE_MODES,
     RADIO_MODELS,
+    RAMP_SLOPE_DEG,
     TERRAINS,
     Drive,
     Firmware,
@@ -74,6 +75,11 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "gap": "float",
         "amplitude": "float",
         "size": "float",
+        "ramp_start": "float",
+        "ramp_length": "float",
+        "plateau_length": "float",
+        "ramp_width": "float",
+        "crest_radius": "float",
     },
     "drive": {
         "mode": "str",
@@ -164,7 +170,10 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     )
     _require(top["duration"] > 0, src, "duration", f"must be > 0 s, got {top['duration']}")
 
-    ter = Terrain(**{k: float(v) if k != "kind" else v for k, v in t["terrain"].items()})
+    ter_raw = dict(t["terrain"])
+    if ter_raw.get("kind") == "ramp":
+        ter_raw.setdefault("slope_deg", RAMP_SLOPE_DEG)
+    ter = Terrain(**{k: float(v) if k != "kind" else v for k, v in ter_raw.items()})
     _require(
         ter.kind in TERRAINS,
         src,
@@ -193,6 +202,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     _require(
         2.0 <= ter.size <= 200.0, src, "[terrain] size", f"must be within 2..200 m, got {ter.size}"
     )
+    _check_ramp(ter, src)
 
     d = t["drive"]
     mode = d.get("mode", "open-loop")
@@ -335,6 +345,44 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
         sensors=Sensors(**t["sensors"]),
         firmware=fw,
         radio=_radio(t["radio"], src),
+    )
+
+
+def _check_ramp(ter: Terrain, src: str) -> None:
+    for key, lo, hi in (
+        ("ramp_start", -100.0, 100.0),
+        ("ramp_length", 0.5, 100.0),
+        ("plateau_length", 0.5, 200.0),
+        ("ramp_width", 1.0, 100.0),
+        ("crest_radius", 0.0, 5.0),
+    ):
+        v = getattr(ter, key)
+        _require(
+            lo <= v <= hi, src, f"[terrain] {key}", f"must be within {lo:g}..{hi:g} m, got {v}"
+        )
+    if ter.kind != "ramp":
+        return
+    _require(
+        0.0 < ter.slope_deg <= 30.0,
+        src,
+        "[terrain] slope_deg",
+        f"must be > 0 and <= 30 deg for a ramp (it rises towards +x), got {ter.slope_deg}",
+    )
+    a = math.radians(ter.slope_deg)
+    crest_run = ter.crest_radius * math.tan(a / 2.0) * math.cos(a)
+    _require(
+        crest_run < ter.ramp_length,
+        src,
+        "[terrain] crest_radius",
+        f"{ter.crest_radius} m rounds off more than the whole {ter.ramp_length} m incline "
+        "(lower crest_radius or lengthen ramp_length)",
+    )
+    _require(
+        ter.plateau_length >= ter.ramp_min_plateau,
+        src,
+        "[terrain] plateau_length",
+        f"must be at least {ter.ramp_min_plateau:.2f} m for this incline and crest (the "
+        f"incline's box and the crest's cylinder end under the plateau), got {ter.plateau_length}",
     )
 
 

@@ -5,22 +5,63 @@ piecewise-constant ``Schedule`` of its tables. Values only; parsing and checks l
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
-TERRAINS = ("flat", "slope", "grid", "step")
+TERRAINS = ("flat", "slope", "grid", "step", "ramp")
 DRIVE_MODES = ("open-loop", "hold", "closed-loop")
+# ramp: how far the incline's box reaches below the floor, perpendicular to its face, m; its
+# underside then stays below the floor up to the top edge, so no side of it overhangs
+RAMP_SINK_M = 0.05
+RAMP_SLOPE_DEG = 8.0  # ramp: the parser's slope_deg when a ramp scenario does not give one
 
 
 @dataclass(frozen=True)
 class Terrain:
     """Ground under the rover."""
 
-    kind: str = "flat"  # flat | slope | grid | step
-    slope_deg: float = 15.0  # slope: degrees, positive = uphill towards +x
+    kind: str = "flat"  # flat | slope | grid | step | ramp
+    # slope, ramp: degrees, positive = uphill towards +x (a ramp scenario without the key gets
+    # RAMP_SLOPE_DEG: the firmware climbs 8 deg at 1 m/s, not 15 deg, within its 5 A limit)
+    slope_deg: float = 15.0
     height: float = 0.02  # step: height above the ground, m
     gap: float = 0.0  # step: gap between the shell and the step edge at t = 0 along +x, m
     amplitude: float = 0.2  # grid: peak height of the sinusoid, m
     size: float = 20.0  # grid: side of the square heightfield, m
+    # ramp: flat floor, then an incline of slope_deg rising towards +x, then a plateau at its
+    # top height ramp_length * tan(slope_deg), then a drop back to the floor
+    ramp_start: float = 6.0  # ramp: x of the incline's foot, where it leaves the floor, m
+    ramp_length: float = 4.0  # ramp: horizontal run of the incline, foot to top edge, m
+    plateau_length: float = 20.0  # ramp: run of the plateau along +x after the top edge, m
+    ramp_width: float = 10.0  # ramp: width of incline and plateau across y, centred on y = 0, m
+    # ramp: radius of the rounded top edge (a cylinder tangent to the incline and the plateau),
+    # m; 0 = a sharp edge, which two boxes share and the shell rolls over on two contacts
+    crest_radius: float = 2.0
+
+    @property
+    def ramp_top_x(self) -> float:
+        """ramp: x of the incline's top edge, where the plateau begins, m."""
+        return self.ramp_start + self.ramp_length
+
+    @property
+    def ramp_height(self) -> float:
+        """ramp: height of the plateau above the floor, ramp_length * tan(slope_deg), m."""
+        return self.ramp_length * math.tan(math.radians(self.slope_deg))
+
+    @property
+    def ramp_thickness(self) -> float:
+        """ramp: thickness of the incline's box perpendicular to its face, m: deep enough that
+        its underside is below the floor everywhere from the foot to the top edge."""
+        return self.ramp_height * math.cos(math.radians(self.slope_deg)) + RAMP_SINK_M
+
+    @property
+    def ramp_min_plateau(self) -> float:
+        """ramp: shortest plateau_length (m): the plateau must cover the incline box's lower
+        end, which leans forward under it by thickness * sin(slope_deg), and the crest's
+        cylinder, which reaches crest_radius * (tan(slope_deg / 2) + 1) past the top edge."""
+        a = math.radians(self.slope_deg)
+        crest = self.crest_radius * (math.tan(a / 2.0) + 1.0)
+        return max(self.ramp_thickness * math.sin(a), crest)
 
 
 @dataclass(frozen=True)

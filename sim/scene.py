@@ -21,7 +21,6 @@ HOLD_SERVO_KP = 8000.0  # N m / rad, ideal validation servo stiffness
 HOLD_SERVO_KV = 300.0  # N m s / rad, its (implicitly integrated) damping
 HOLD_SERVO_KI = 80000.0  # N m / (rad s), its integral gain
 GRID_WAVENUMBER = 6.0 * math.pi / 10.0  # rad/m: the thesis's +-6 pi meshgrid over +-10 m
-TERRAIN_GEOMS = ("floor", "step")  # every geom the shell can touch, in any scene
 # Time constant and damping ratio of the shell contact's friction rows (sliding, torsional,
 # rolling). With the normal's stiff 4 ms, a saturated rolling-friction row (the shell rolls,
 # so it always slides in the rolling dimension) makes the normal force chatter from step to
@@ -58,6 +57,98 @@ def step_edge_x(height: float, gap: float) -> float:
     return math.sqrt(2.0 * r * height - height * height) + gap
 
 
+def ramp_crest(terrain: Terrain) -> tuple[float, float, float]:
+    """The ramp's rounded top edge: x (m) where it leaves the incline's face, x (m) where it
+    meets the plateau, and the height (m) of its centre, which lies below the second point.
+    The arc of radius crest_radius is tangent to both faces, crest_radius tan(slope / 2) from
+    the sharp edge at ramp_top_x along each."""
+    a = math.radians(terrain.slope_deg)
+    run = terrain.crest_radius * math.tan(a / 2.0)
+    x1 = terrain.ramp_top_x
+    return x1 - run * math.cos(a), x1 + run, terrain.ramp_height - terrain.crest_radius
+
+
+def ramp_surface_z(terrain: Terrain, x: float) -> float:
+    """Height (m) of the ramp terrain's ground at world x (m), for |y| < ramp_width / 2: the
+    floor (0), the incline (x - ramp_start) tan(slope), the crest arc, the plateau, the floor."""
+    x_t1, x_t2, z_c = ramp_crest(terrain)
+    rho = terrain.crest_radius
+    if terrain.ramp_start <= x <= x_t1:
+        return (x - terrain.ramp_start) * math.tan(math.radians(terrain.slope_deg))
+    if x_t1 < x < x_t2:
+        return z_c + math.sqrt(rho * rho - (x - x_t2) ** 2)
+    if x_t2 <= x <= terrain.ramp_top_x + terrain.plateau_length:
+        return terrain.ramp_height
+    return 0.0
+
+
+def ramp_rest_height(terrain: Terrain, x: float) -> float:
+    """Height (m) of the shell centre resting on the ramp terrain at world x (m), y = 0: the
+    lowest centre that clears the floor, the incline's face, the crest arc, the plateau and
+    its far edge. On the incline's face it is (x - ramp_start) tan(slope) + R / cos(slope);
+    over the crest, z_c + sqrt((rho + R)^2 - (x - x_t2)^2) (rho = crest_radius)."""
+    r = SHELL_RADIUS_M
+    a = math.radians(terrain.slope_deg)
+    h = terrain.ramp_height
+    x_t1, x_t2, z_c = ramp_crest(terrain)
+    x2 = terrain.ramp_top_x + terrain.plateau_length
+    best = r  # the floor (and the foot's concave corner, which never holds the shell higher)
+    # the incline's face: the contact point sits R sin(a) uphill of the centre
+    if terrain.ramp_start <= x + r * math.sin(a) <= x_t1:
+        best = max(best, (x - terrain.ramp_start) * math.tan(a) + r / math.cos(a))
+    reach = terrain.crest_radius + r
+    if -reach * math.sin(a) <= x - x_t2 <= 0.0:  # over the crest arc
+        best = max(best, z_c + math.sqrt(reach * reach - (x - x_t2) ** 2))
+    if x_t2 <= x <= x2:  # the plateau's face
+        best = max(best, h + r)
+    if abs(x - x2) <= r:  # the plateau's far edge
+        best = max(best, h + math.sqrt(r * r - (x - x2) ** 2))
+    return best
+
+
+def _add_box(
+    spec: mujoco.MjSpec,
+    name: str,
+    start: tuple[float, float],
+    angle: float,
+    length: float,
+    half_width: float,
+    thickness: float,
+) -> None:
+    """Set (or add) the terrain box ``name`` so its top face runs ``length`` m from ``start``
+    (x, z) at ``angle`` rad above +x, ``thickness`` m deep below that face, centred on y = 0."""
+    tangent = np.array([math.cos(angle), 0.0, math.sin(angle)])
+    normal = np.array([-math.sin(angle), 0.0, math.cos(angle)])
+    face_mid = np.array([start[0], 0.0, start[1]]) + tangent * length / 2.0
+    geom = spec.geom(name) or spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX)
+    geom.size = [length / 2.0, half_width, thickness / 2.0]
+    geom.pos = (face_mid - normal * thickness / 2.0).tolist()
+    geom.quat = [math.cos(-angle / 2), 0.0, math.sin(-angle / 2), 0.0]  # about y by -angle
+
+
+def _place_ramp(spec: mujoco.MjSpec, terrain: Terrain) -> None:
+    """Size and place the ramp: the incline box, whose top face leaves the floor exactly at
+    (ramp_start, 0) and ends where the crest arc begins; the crest, a cylinder across y tangent
+    to both faces (a sharp edge when crest_radius is 0); and the plateau box, flush with the
+    arc's end. Neighbouring top faces meet tangentially or at the floor's level, and every
+    other face lies under the floor, inside a neighbour or under the cylinder, so the shell
+    only ever meets the top faces, the arc and the concave corner at the foot."""
+    a = math.radians(terrain.slope_deg)
+    h = terrain.ramp_height
+    half_w = terrain.ramp_width / 2.0
+    x_t1, x_t2, z_c = ramp_crest(terrain)
+    incline = (x_t1 - terrain.ramp_start) / math.cos(a)
+    _add_box(spec, "ramp", (terrain.ramp_start, 0.0), a, incline, half_w, terrain.ramp_thickness)
+    plateau = terrain.ramp_top_x + terrain.plateau_length - x_t2
+    _add_box(spec, "plateau", (x_t2, h), 0.0, plateau, half_w, h)
+    crest = spec.geom("ramp_crest")
+    if terrain.crest_radius > 0.0:
+        crest.size = [terrain.crest_radius, half_w, 0.0]  # radius, half-length of the axis
+        crest.pos = [x_t2, 0.0, z_c]
+    else:
+        spec.delete(crest)
+
+
 def _rest_height_on_grid(amplitude: float) -> float:
     """Height (m) of the shell centre resting on the grid above the origin: the lowest z at which
     the sphere clears every terrain point within one radius."""
@@ -71,15 +162,13 @@ def _rest_height_on_grid(amplitude: float) -> float:
 
 
 def _add_shell_pairs(spec: mujoco.MjSpec) -> None:
-    """One explicit contact pair between the shell and each terrain geom, carrying the
-    shell_contact class's parameters plus FRICTION_SOLREF (explicit pairs replace the
-    automatic geom-geom contact, so there is still one contact per touch)."""
+    """One explicit contact pair between the shell and each terrain geom (every geom of the
+    world body), carrying the shell_contact class's parameters plus FRICTION_SOLREF (explicit
+    pairs replace the automatic geom-geom contact, so there is still one contact per touch)."""
     shell = spec.geom("shell")
     slide, torsion, roll = (float(v) for v in shell.friction)
-    names = {g.name for g in spec.geoms}
-    for name in TERRAIN_GEOMS:
-        if name not in names:
-            continue
+    for geom in spec.worldbody.geoms:
+        name = geom.name
         pair = spec.add_pair()
         pair.name = f"shell_{name}"
         pair.geomname1 = "shell"
@@ -109,7 +198,6 @@ def build_scene(
         for name in ("pendulum_forward", "pendulum_lateral"):
             spec.joint(name).damping = np.zeros(3)
 
-    _add_shell_pairs(spec)
     floor = spec.geom("floor")
     if terrain.kind == "slope":
         a = math.radians(terrain.slope_deg)
@@ -122,6 +210,9 @@ def build_scene(
         step = spec.geom("step")
         step.size = [half, half, terrain.height / 2.0]
         step.pos = [x0 + half, 0.0, terrain.height / 2.0]
+    elif terrain.kind == "ramp":
+        _place_ramp(spec, terrain)
+        start = (0.0, 0.0, ramp_rest_height(terrain, 0.0))
     elif terrain.kind == "grid":
         hf = spec.hfield("terrain")
         half = terrain.size / 2.0
@@ -134,6 +225,8 @@ def build_scene(
         z = grid_height(gx, gy, terrain.amplitude)
         hf.userdata = ((z + amp) / (2.0 * amp)).ravel().tolist()
         start = (0.0, 0.0, _rest_height_on_grid(terrain.amplitude))
+
+    _add_shell_pairs(spec)  # after the terrain: the ramp adds geoms
 
     if hold_servos:
         for joint in ("pendulum_forward", "pendulum_lateral"):

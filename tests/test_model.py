@@ -79,7 +79,9 @@ def test_every_terrain_geom_meets_the_shell_through_one_explicit_pair(kind):
     m = build_scene(Terrain(kind=kind), Physics()).model
     shell = m.geom("shell")
     terrain = [
-        n for n in ("floor", "step") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0
+        n
+        for n in ("floor", "step", "ramp", "ramp_crest", "plateau")
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0
     ]
     assert m.npair == len(terrain)
     for k, name in enumerate(terrain):
