@@ -33,7 +33,7 @@ import subprocess
 import sys
 import typing
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -165,7 +165,8 @@ class MissionLogWriter:
     machine (power loss), and costs 0.5-2 ms each: ``durable=False`` suits a log re-written
     from another one (replay --fast) or made in lockstep, which fsyncs once at close. Call
     ``maybe_flush(now_us)`` from an idle loop, and ``close()`` at the end (also as a context
-    manager). Raises MissionLogError (one line) when the files cannot be written.
+    manager). Raises MissionLogError (one line) when the files cannot be written. Not
+    thread-safe: call it from one thread, or under the caller's lock.
     """
 
     def __init__(
@@ -446,13 +447,13 @@ class MissionLog:
         ids = (self.meta or {}).get("sysids") or {}
         return int(ids.get(role, default))
 
-    @property
+    @cached_property
     def uplink(self) -> list[TlogRecord]:
         """Frames the ground station sent (its system id), in file order."""
         gcs = self._sysid("gcs", GCS_SYSTEM_ID)
         return [r for r in self.records if r.sysid == gcs]
 
-    @property
+    @cached_property
     def downlink(self) -> list[TlogRecord]:
         """Frames from the rover (its system id, radio included), in file order."""
         rover = self._sysid("rover", ROVER_SYSTEM_ID)
