@@ -115,12 +115,12 @@ def _add_box(
     half_width: float,
     thickness: float,
 ) -> None:
-    """Set (or add) the terrain box ``name`` so its top face runs ``length`` m from ``start``
+    """Place the scene's terrain box ``name`` so its top face runs ``length`` m from ``start``
     (x, z) at ``angle`` rad above +x, ``thickness`` m deep below that face, centred on y = 0."""
     tangent = np.array([math.cos(angle), 0.0, math.sin(angle)])
     normal = np.array([-math.sin(angle), 0.0, math.cos(angle)])
     face_mid = np.array([start[0], 0.0, start[1]]) + tangent * length / 2.0
-    geom = spec.geom(name) or spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX)
+    geom = spec.geom(name)
     geom.size = [length / 2.0, half_width, thickness / 2.0]
     geom.pos = (face_mid - normal * thickness / 2.0).tolist()
     geom.quat = [math.cos(-angle / 2), 0.0, math.sin(-angle / 2), 0.0]  # about y by -angle
@@ -226,7 +226,7 @@ def build_scene(
         hf.userdata = ((z + amp) / (2.0 * amp)).ravel().tolist()
         start = (0.0, 0.0, _rest_height_on_grid(terrain.amplitude))
 
-    _add_shell_pairs(spec)  # after the terrain: the ramp adds geoms
+    _add_shell_pairs(spec)  # after the terrain: a sharp-crested ramp has no ramp_crest geom
 
     if hold_servos:
         for joint in ("pendulum_forward", "pendulum_lateral"):
