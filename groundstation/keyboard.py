@@ -132,7 +132,10 @@ class KeyboardInput:
 
     def __init__(self, fd: int | None = None, help_stream: TextIO | None = None) -> None:
         if fd is None:
-            fd = sys.stdin.fileno() if sys.stdin is not None else -1
+            try:
+                fd = sys.stdin.fileno() if sys.stdin is not None else -1
+            except (OSError, ValueError):  # replaced by a file-like without a descriptor
+                fd = -1
         if fd < 0 or not os.isatty(fd):
             reason = "keyboard input needs a terminal and stdin is not a tty"
             raise InputError(f"{reason}: run in a terminal or use --script FILE", reason)

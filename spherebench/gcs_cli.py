@@ -152,6 +152,10 @@ def cmd_gcs(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     connect = tuple(args.connect or (BRIDGE_DEFAULT_LISTEN,))
     options = ZenohOptions(tuple(args.listen or ()), connect, args.multicast_scouting)
+    if args.mavlink_out is not None:
+        from groundstation.mavlink_out import parse_mavlink_out
+
+        parse_mavlink_out(args.mavlink_out)  # a bad value is refused before anything opens
     started = time.time()
     source = _input(args)
     station: GroundStation | None = None
@@ -181,10 +185,11 @@ def cmd_gcs(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``spherebench replay``: a mission log through the ground station as if live."""
-    from groundstation.replay import replay_into
+    from groundstation.replay import open_replay, replay_into
     from spherebench.live import _stop_on_signals
 
     path = Path(args.tlog)
+    open_replay(path, args.speed, args.from_s).close()  # a bad log is refused before the view
     started = time.time()
     station = open_station(args, "replay", started, with_session=True)
     progress = _replay_progress(not args.json)

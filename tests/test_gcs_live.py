@@ -1,0 +1,159 @@
+"""The ground station end to end on loopback: the live twin, the bridge and ``spherebench gcs``
+with a scripted mission, over real Zenoh sessions; then the same mission through
+``spherebench replay``. What the operator gets is checked against the twin's own truth and
+against the recorded files."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import itertools
+import json
+import math
+import threading
+
+import pytest
+
+from bridge.core import Bridge
+from bridge.session import free_loopback_ports as free_ports
+from groundstation.mission_log import MissionLog
+from protocol.codec import MavCodec
+from sim.scenario import load_scenario
+from spherebench.cli import main
+from spherebench.live import LiveTwin
+
+from .zenoh_helpers import ep, peer
+
+ROVER = "gcs1"
+SCRIPT = """
+duration = 8.0
+reference = [[0.0, 0.0, 0.0], [1.5, 0.8, 0.0], [4.5, 0.0, 0.0]]
+enable = [[1.2, 6.5]]
+arm = [1.0]
+disarm = [6.6]
+"""
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory):
+    """One scripted mission through twin + bridge + ``spherebench gcs``; the files it wrote,
+    its JSON summary, and the twin's path."""
+    tmp = tmp_path_factory.mktemp("gcs")
+    script = tmp / "mission.toml"
+    script.write_text(SCRIPT)
+    p_twin, p_bridge = free_ports(2)
+    ts = peer(listen=(ep(p_twin),))
+    bs = peer(listen=(ep(p_bridge),), connect=(ep(p_twin),))
+    twin = LiveTwin(ts, ROVER, load_scenario("demo"), rate=1.0)
+    twin.start()
+    bridge = Bridge(bs, ROVER, "twin")
+    bridge.start()
+    truth: list[tuple[float, float]] = []
+    lock = threading.Lock()
+
+    def keep_position(sample):
+        d = json.loads(sample.payload.to_bytes())
+        with lock:
+            truth.append((d["x"], d["y"]))
+
+    sub = bs.declare_subscriber(f"spherebench/{ROVER}/twin/truth", keep_position)
+    out = tmp / "summary.json"
+    try:
+        args = [
+            "gcs", "--rover", ROVER, "--connect", ep(p_bridge), "--script", str(script),
+            "--viewer", "none", "--save", str(tmp / "m.rrd"), "--log", str(tmp / "m.tlog"),
+            "--json",
+        ]  # fmt: skip
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            code = main(args)
+        out.write_text(buf.getvalue())
+    finally:
+        sub.undeclare()
+        bridge.stop()
+        twin.stop()
+        bs.close()
+        ts.close()
+    assert code == 0
+    with lock:
+        path = list(truth)
+    return tmp, json.loads(out.read_text()), path
+
+
+def test_the_scripted_mission_arms_drives_and_disarms(mission):
+    _, s, _ = mission
+    texts = [e["text"] for e in s["events"]]
+    assert "arm accepted by the rover" in texts and "rover armed" in texts
+    assert texts.index("rover armed") < texts.index("rover disarmed")
+    assert s["mode"] == "disarmed"
+    assert 0.6 < s["top_speed_mps"] < 1.0  # 0.8 m/s asked for
+
+
+def test_dead_reckoned_distance_matches_the_twins_path(mission):
+    _, s, path = mission
+    travelled = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
+    assert travelled > 1.5
+    assert s["distance_m"] == pytest.approx(travelled, rel=0.1)
+
+
+def test_the_pendulum_estimate_is_scored_against_the_twins_truth(mission):
+    _, s, _ = mission
+    est = s["estimator"]
+    assert est["truth"] == "twin/truth" and est["samples"] > 50
+    assert est["rms_deg"] < 1.0 and est["max_deg"] < 3.0
+
+
+def test_the_log_holds_both_directions_with_manual_control_at_25_hz(mission):
+    tmp, s, _ = mission
+    log = MissionLog.open(tmp / "m.tlog")
+    assert log.complete and log.meta["rover"] == ROVER
+    up = MavCodec()
+    manual = [r.t_us for r in log.uplink for m in up.feed(r.frame)
+              if m.get_type() == "MANUAL_CONTROL"]  # fmt: skip
+    assert len(manual) == s["link"]["manual_control_sent"]
+    span_s = (manual[-1] - manual[0]) * 1e-6
+    assert len(manual) - 1 == pytest.approx(span_s * 25, abs=3)  # a steady 25 Hz on the wall
+    assert len(log.downlink) == s["frames"]["down"] + s["frames"]["foreign"]
+    assert (tmp / "m.rrd").stat().st_size > 10_000
+
+
+def test_replay_of_the_log_gives_the_same_picture(mission, capsys):
+    tmp, live, _ = mission
+    capsys.readouterr()
+    code = main(["replay", str(tmp / "m.tlog"), "--fast", "--viewer", "none", "--json"])
+    assert code == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["frames"]["down"] == live["frames"]["down"]
+    assert r["distance_m"] == pytest.approx(live["distance_m"], rel=1e-6)
+    assert r["top_speed_mps"] == pytest.approx(live["top_speed_mps"], rel=1e-9)
+    assert r["battery"]["charge_used_ah"] == pytest.approx(live["battery"]["charge_used_ah"])
+
+
+def test_replay_from_a_time_skips_what_came_before(mission, capsys):
+    tmp, live, _ = mission
+    capsys.readouterr()
+    assert main(["replay", str(tmp / "m.tlog"), "--fast", "--from", "4", "--viewer", "none",
+                 "--json"]) == 0  # fmt: skip
+    r = json.loads(capsys.readouterr().out)
+    assert 0 < r["frames"]["down"] < live["frames"]["down"]
+    assert r["distance_m"] < live["distance_m"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["gcs", "--rover", "r1", "--script", "/nonexistent.toml"], "nonexistent.toml"),
+        (["gcs", "--rover", "bad name", "--script", "x.toml"], "bad rover name"),
+        (["gcs", "--rover", "r1", "--joystick"], "--script"),
+        (["replay", "/nonexistent.tlog"], "nonexistent.tlog"),
+        (["gcs", "--rover", "r1", "--mavlink-out", "tcp:1.2.3.4:5", "--script", "x"], "udpout"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(argv, expected, capsys, tmp_path):
+    if "x" in argv or "x.toml" in argv:
+        (tmp_path / "x.toml").write_text(SCRIPT)
+        (tmp_path / "x").write_text(SCRIPT)
+        argv = [str(tmp_path / a) if a in ("x", "x.toml") else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and "\n" not in err and "Traceback" not in err
