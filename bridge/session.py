@@ -11,6 +11,8 @@ Keys of rover ``R`` (DESIGN.md, data path):
     spherebench/R/twin/up          bytes the ground radio sends, bridge -> twin
     spherebench/R/twin/down        bytes the rover's radio sends, twin -> bridge
     spherebench/R/twin/alive       liveliness token held by the twin process
+    spherebench/R/twin/scenario    queryable: the twin's scenario and seed (JSON), so a ground
+                                   station's log can be re-simulated (spherebench resim)
     spherebench/R/twin/truth       the twin's ground truth (JSON, 25 Hz of simulated time):
                                    what no real rover can send, for scoring estimators live
 
@@ -99,6 +101,11 @@ class Keys:
     def twin_down(self) -> str:
         """Bytes from the twin's radio."""
         return self._k("twin/down")
+
+    @property
+    def twin_scenario(self) -> str:
+        """The twin's scenario queryable."""
+        return self._k("twin/scenario")
 
     @property
     def twin_truth(self) -> str:

@@ -109,7 +109,28 @@ def _input(args: argparse.Namespace) -> Any:
     return opened.source
 
 
-def _mission_log(args: argparse.Namespace, rover: str, started: float, endpoint: str) -> Any:
+def twin_scenario(session: Any, rover: str, timeout_s: float = 1.5) -> dict | None:
+    """The scenario and seed of the twin flying ``rover`` (its twin/scenario queryable), or
+    None when no twin answers within ``timeout_s`` (a real rover, a replay). Asked again every
+    0.1 s: a session just opened learns the routes to the queryable only after a moment."""
+    from bridge.session import Keys
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            for reply in session.get(Keys(rover).twin_scenario, timeout=0.5):
+                if reply.ok is not None:
+                    return json.loads(reply.ok.payload.to_string())
+        except Exception:  # a bad reply is no reply
+            return None
+        if time.monotonic() + 0.1 > deadline:
+            return None
+        time.sleep(0.1)
+
+
+def _mission_log(
+    args: argparse.Namespace, rover: str, started: float, endpoint: str, twin: dict | None
+) -> Any:
     from groundstation.mission_log import MissionLogWriter, MissionMeta
 
     if args.no_log:
@@ -120,7 +141,13 @@ def _mission_log(args: argparse.Namespace, rover: str, started: float, endpoint:
         else MISSIONS_DIR / (time.strftime(f"{rover}-%Y%m%dT%H%M%SZ.tlog", time.gmtime(started)))
     )
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = MissionMeta(rover=rover, endpoint=endpoint, started_unix=started)
+    meta = MissionMeta(
+        rover=rover,
+        endpoint=endpoint,
+        started_unix=started,
+        scenario=None if twin is None else twin["scenario"],
+        seed=None if twin is None else twin["seed"],
+    )
     print(f"gcs: logging every frame to {path} (+ {path.name}.json)", file=sys.stderr)
     return MissionLogWriter(path, meta)
 
@@ -161,11 +188,12 @@ def cmd_gcs(args: argparse.Namespace) -> int:
     station: GroundStation | None = None
     zs = None
     try:
-        log = _mission_log(args, rover, started, f"zenoh {', '.join(connect)}")
-        station = open_station(args, rover, started, with_session=True, log=log)
-        station.parts.input = source
         zs = open_session(options)
         print(f"gcs: {rover}: {options.describe()}", file=sys.stderr)
+        twin = twin_scenario(zs, rover)
+        log = _mission_log(args, rover, started, f"zenoh {', '.join(connect)}", twin)
+        station = open_station(args, rover, started, with_session=True, log=log)
+        station.parts.input = source
         app = ZenohGroundStation(zs, rover, station)
         stop = threading.Event()
         until = source.finished if hasattr(source, "finished") else None

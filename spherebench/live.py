@@ -18,6 +18,7 @@ scenario is one line on stderr and exit 2.
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
@@ -34,6 +35,7 @@ from bridge.session import (
     check_endpoint,
     check_rover,
     open_session,
+    undeclare_all,
 )
 from bridge.twin_link import ZenohGroundLink
 from sim.scenario import Scenario, ScenarioError, load_scenario
@@ -64,9 +66,27 @@ class LiveTwin:
         self.stop_event = stop_event or threading.Event()
         self.started = threading.Event()
         self.link = ZenohGroundLink(session, rover)
+        self._scenario_query = session.declare_queryable(
+            self.link.keys.twin_scenario, self._answer_scenario
+        )
         self.result: dict | None = None
         self.error: BaseException | None = None
         self._thread: threading.Thread | None = None
+
+    def _answer_scenario(self, query: Any) -> None:
+        from groundstation.mission_log import scenario_record
+
+        try:
+            body = {"scenario": scenario_record(self.scenario), "seed": self.scenario.seed}
+            query.reply(self.link.keys.twin_scenario, json.dumps(body), encoding="application/json")
+        except Exception:  # the querier may have gone
+            pass
+        finally:
+            query.drop()
+
+    def _close(self) -> None:
+        self.link.close()
+        undeclare_all((self._scenario_query,))
 
     def run(self) -> dict:
         """Fly until stopped (or the duration); returns the live run's summary."""
@@ -85,7 +105,7 @@ class LiveTwin:
             self.result = res.summary
             return res.summary
         finally:
-            self.link.close()
+            self._close()
             self.started.set()
 
     def _run_in_thread(self) -> None:
@@ -105,7 +125,7 @@ class LiveTwin:
         self.stop_event.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
-        self.link.close()
+        self._close()
 
 
 def _options(args: argparse.Namespace, listen: list[str], connect: list[str]) -> ZenohOptions:

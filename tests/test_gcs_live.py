@@ -107,6 +107,7 @@ def test_the_log_holds_both_directions_with_manual_control_at_25_hz(mission):
     tmp, s, _ = mission
     log = MissionLog.open(tmp / "m.tlog")
     assert log.complete and log.meta["rover"] == ROVER
+    assert log.meta["scenario"]["name"] == "demo" and log.meta["seed"] == 1  # the twin told it
     up = MavCodec()
     manual = [r.t_us for r in log.uplink for m in up.feed(r.frame)
               if m.get_type() == "MANUAL_CONTROL"]  # fmt: skip
