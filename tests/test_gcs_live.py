@@ -158,3 +158,18 @@ def test_bad_input_is_one_line_and_exit_2(argv, expected, capsys, tmp_path):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert expected in err and "\n" not in err and "Traceback" not in err
+
+
+def test_the_live_mission_resimulates_as_the_same_flight(mission, capsys):
+    tmp, _, _ = mission
+    capsys.readouterr()
+    assert main(["resim", str(tmp / "m.tlog"), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["ok"] is True and r["uplink_frames_fed"] > 100
+
+
+def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsys):
+    tmp, _, _ = mission
+    capsys.readouterr()
+    code = main(["resim", str(tmp / "m.tlog"), "--firmware-param", "current_limit_a=0.5", "--json"])
+    assert code == 1
