@@ -147,8 +147,7 @@ class GroundStation:
             return None
 
     def _battery(self, msg: Any) -> None:
-        v = self.vehicle
-        est = self.parts.battery.update(msg.time_boot_ms * 1e-3, v.pack_v, v.pack_a)
+        est = self.parts.battery.on_message(msg)
         if est is None:
             return
         self.battery_estimate = est

@@ -10,6 +10,7 @@ import io
 import itertools
 import json
 import math
+import socket
 import threading
 
 import pytest
@@ -58,11 +59,14 @@ def mission(tmp_path_factory):
 
     sub = bs.declare_subscriber(f"spherebench/{ROVER}/twin/truth", keep_position)
     out = tmp / "summary.json"
+    outside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # an outside GCS (QGC, MAVProxy)
+    outside.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    outside.bind(("127.0.0.1", 0))
     try:
         args = [
             "gcs", "--rover", ROVER, "--connect", ep(p_bridge), "--script", str(script),
             "--viewer", "none", "--save", str(tmp / "m.rrd"), "--log", str(tmp / "m.tlog"),
-            "--json",
+            "--mavlink-out", f"udpout:127.0.0.1:{outside.getsockname()[1]}", "--json",
         ]  # fmt: skip
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
@@ -75,6 +79,13 @@ def mission(tmp_path_factory):
         bs.close()
         ts.close()
     assert code == 0
+    outside.setblocking(False)
+    datagrams = []
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            datagrams.append(outside.recv(4096))
+    outside.close()
+    (tmp / "outside.bin").write_bytes(b"".join(datagrams))
     with lock:
         path = list(truth)
     return tmp, json.loads(out.read_text()), path
@@ -173,3 +184,17 @@ def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsy
     capsys.readouterr()
     code = main(["resim", str(tmp / "m.tlog"), "--firmware-param", "current_limit_a=0.5", "--json"])
     assert code == 1
+
+
+def test_an_outside_gcs_on_mavlink_out_sees_the_rover_and_its_position(mission):
+    from pymavlink.dialects.v20 import common
+
+    tmp, s, _ = mission
+    parser = common.MAVLink(None)
+    parser.robust_parsing = True
+    msgs = parser.parse_buffer((tmp / "outside.bin").read_bytes()) or []
+    beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+    assert len(beats) >= 5 and beats[0].type == common.MAV_TYPE_GROUND_ROVER
+    assert not [m for m in msgs if m.get_type() == "BAD_DATA"]  # no dialect frames leaked
+    pos = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+    assert pos and pos[-1].x == pytest.approx(s["position_m"][0], abs=0.1)
