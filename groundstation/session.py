@@ -16,11 +16,11 @@ What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
   disarm (param2 = 21196) and keeps the dead-man bit clear until the next arm press. One
   press per sample counts, e-stop before disarm before arm. MANUAL_CONTROL also goes out
   while the rover reports itself armed, so a lost disarm cannot leave it in failsafe with a
-  stale reference; with no arm asked for, its dead-man bit is clear.
-- An arm press while the rover reports "disarmed" is sent as a disarm first, then the arm once
-  the disarm is acknowledged: the firmware arms on a fresh arm request only, and after it has
-  disarmed itself (failsafe, then standstill) its last request is still "arm", so an arm alone
-  would be DENIED (firmware/src/rc_link.c, rc_core.c arm_latch).
+  stale reference; with no arm asked for, its dead-man bit is clear. An arm press is one
+  ARM command (and its retries) whatever the rover reports: the firmware takes an arm command
+  as a fresh request, also after it has disarmed itself (failsafe, then standstill;
+  firmware/src/rc_link.c clears the arm latch). One command is in flight at a time and a
+  COMMAND_ACK (which does not say which request it answers) is credited to it.
 
 Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
 
@@ -135,8 +135,6 @@ class _Command:
     tries: int
     next_s: float
     warned: bool = False
-    then: _Command | None = None
-    """Sent once this one is accepted (the arm behind a clearing disarm)."""
 
 
 class GcsSession:
@@ -234,21 +232,13 @@ class GcsSession:
         elif inp.arm:
             self._armed_intent = True
             self._estop_latched = False
-            self._start(now_s, "arm", 1.0, 0.0, clear_first=self.rover_mode == "disarmed")
+            self._start(now_s, "arm", 1.0, 0.0)
 
-    def _start(
-        self, now_s: float, kind: str, p1: float, p2: float, clear_first: bool = False
-    ) -> None:
+    def _start(self, now_s: float, kind: str, p1: float, p2: float) -> None:
         pending = self._command
         if pending is not None and pending.kind == kind and kind != "estop":
             return  # already on its way; a second press does not restart the retries
-        cmd = _Command(kind, p1, p2, tries=0, next_s=now_s)
-        if clear_first:
-            # The firmware arms on a fresh arm request only: once it has disarmed itself
-            # (failsafe, then standstill) its request is still "armed", so an arm alone is
-            # DENIED. A disarm first makes the edge; it is harmless on a disarmed rover.
-            cmd = _Command(kind, 0.0, 0.0, tries=0, next_s=now_s, then=cmd)
-        self._command = cmd
+        self._command = _Command(kind, p1, p2, tries=0, next_s=now_s)
 
     def _command_frame(self, cmd: _Command, confirmation: int) -> bytes:
         self.commands_sent += 1
@@ -371,11 +361,8 @@ class GcsSession:
             return
         result = int(msg.result)
         if result == dialect.MAV_RESULT_ACCEPTED:
-            self._command = cmd.then
-            if cmd.then is not None:
-                cmd.then.next_s = now_s  # goes out with the next tick
-            else:
-                self._event(now_s, "info", f"{cmd.kind} accepted by the rover")
+            self._command = None
+            self._event(now_s, "info", f"{cmd.kind} accepted by the rover")
         elif result in (dialect.MAV_RESULT_TEMPORARILY_REJECTED, dialect.MAV_RESULT_IN_PROGRESS):
             if not cmd.warned:
                 cmd.warned = True

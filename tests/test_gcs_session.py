@@ -105,6 +105,8 @@ def test_arm_press_is_acked_and_the_firmware_reports_armed():
     acks = [m for _, m in bench.downlink if m.get_type() == "COMMAND_ACK"]
     assert acks[-1].result == dialect.MAV_RESULT_ACCEPTED
     assert bench.session.status(bench.now).pending_command is None
+    cmds = bench.sent("COMMAND_LONG")
+    assert [(m.param1, m.confirmation) for _, m in cmds] == [(1.0, 0)]  # one ARM, no retry
 
 
 def test_heartbeat_is_1hz_and_no_manual_control_goes_out_before_arming():
@@ -184,10 +186,9 @@ def test_a_lost_arm_command_is_sent_again_with_the_confirmation_counted():
     _arm_at(bench, 1.5)
     bench.run_until(3.0, _hold())
     cmds = [(t, m) for t, m in log if m.get_type() == "COMMAND_LONG"]
-    # a clearing disarm (rover reports disarmed) lost, then repeated, then the arm
-    assert [m.confirmation for _, m in cmds[:2]] == [0, 1]
+    # the arm, lost, then repeated 0.5 s later with confirmation 1, and nothing else
+    assert [(m.param1, m.confirmation) for _, m in cmds] == [(1.0, 0), (1.0, 1)]
     assert cmds[1][0] - cmds[0][0] == _approx(0.5)
-    assert [m.param1 for _, m in cmds] == [0.0, 0.0, 1.0]
     assert bench.core.mode == "armed"
     assert bench.texts().count("arm accepted by the rover") == 1
 
@@ -203,7 +204,7 @@ def test_a_lost_ack_makes_the_command_go_again_and_the_second_ack_is_taken():
     _arm_at(bench, 1.5)
     bench.run_until(3.5, _hold())
     cmds = bench.sent("COMMAND_LONG")
-    assert [m.confirmation for _, m in cmds] == [0, 1, 0]
+    assert [(m.param1, m.confirmation) for _, m in cmds] == [(1.0, 0), (1.0, 1)]
     assert (cmds[1][0] - cmds[0][0]) * TICK == _approx(0.5)
     assert bench.core.mode == "armed"
     assert "arm accepted by the rover" in bench.texts()
@@ -299,25 +300,78 @@ def test_an_estop_whose_command_is_lost_releases_the_dead_man_until_the_retry_di
     assert [(m.param2, m.confirmation) for m in retry] == [(FORCE_DISARM, 1)]
 
 
-def test_a_failsafe_is_reported_and_the_rover_rearms_after_disarming_itself():
-    # the uplink dies at 3.3 s: failsafe 0.5 s later (FS_TIMEOUT_S), standstill for 0.5 s
-    # (STILL_S), disarmed; the 4 s rover heartbeat falls inside the failsafe
+def _failsafe_disarmed(down_filter: Filter | None = None) -> Bench:
+    """A bench whose rover armed at 1.5 s, lost its uplink from 3.3 s to 5.5 s and disarmed
+    itself: failsafe 0.5 s after the last command (FS_TIMEOUT_S), then disarmed after 0.5 s
+    standing still (STILL_S); the 4 s rover heartbeat falls inside the failsafe. Run to 7 s."""
     cut = (3.3, 5.5)
 
     def up(frames: list, t: float) -> list:
         return [] if cut[0] <= t < cut[1] else frames
 
-    bench = Bench(up_filter=up)
+    bench = Bench(up_filter=up, down_filter=down_filter)
     _arm_at(bench, 1.5)
     bench.run_until(7.0, _hold())
+    return bench
+
+
+def _arm_press_after(bench: Bench, t_end: float) -> tuple[int, list, list]:
+    """Press arm at the bench's next tick and run to ``t_end``: the press's tick index, the
+    COMMAND_LONGs sent from the press on and the rover's COMMAND_ACKs delivered after it."""
+    k_press = bench.k
+    bench.step(OperatorInput(enable=True, arm=True, source="test"))
+    bench.run_until(t_end, _hold())
+    cmds = [m for k, m in bench.sent("COMMAND_LONG") if k >= k_press]
+    acks = [m for k, m in bench.downlink if k >= k_press and m.get_type() == "COMMAND_ACK"]
+    return k_press, cmds, acks
+
+
+def test_a_failsafe_is_reported_and_the_rover_rearms_after_disarming_itself():
+    bench = _failsafe_disarmed()
     fs = [e for e in bench.events if e.text.startswith("rover FAILSAFE")]
     assert len(fs) == 1 and fs[0].level == "error" and fs[0].t_s == _approx(4.0)
     assert [e.t_s for e in bench.events if e.text == "rover disarmed"] == [_approx(5.0)]
     assert bench.core.mode == "disarmed"  # failsafe, standstill, disarmed by the firmware
-    assert bench.session.rover_armed is False
-    bench.step(OperatorInput(enable=True, arm=True, source="test"))
-    bench.run_until(8.5, _hold())
+    assert bench.session.rover_armed is False and bench.session.rover_mode == "disarmed"
+    _, cmds, acks = _arm_press_after(bench, 8.5)
     assert bench.core.mode == "armed"
+    # exactly one COMMAND_LONG, the arm itself, answered ACCEPTED at once
+    assert [(m.command, m.param1, m.param2, m.confirmation) for m in cmds] == [
+        (dialect.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0)
+    ]
+    assert [(a.command, a.result) for a in acks] == [
+        (dialect.MAV_CMD_COMPONENT_ARM_DISARM, dialect.MAV_RESULT_ACCEPTED)
+    ]
+    assert bench.texts().count("arm accepted by the rover") == 2  # the first arm, this one
+    assert not [e for e in bench.events if "rejected" in e.text]
+    assert bench.session.rover_armed is True and bench.session.rover_mode == "armed"
+
+
+def test_after_a_failsafe_disarm_a_lost_ack_repeats_only_the_arm_and_the_repeat_is_accepted():
+    dropped: list = []
+
+    def down(frames: list, t: float) -> list:
+        out = []
+        for m in frames:
+            # the first ACK after the re-arm press (t >= 7 s) is lost on the way down
+            if m.get_type() == "COMMAND_ACK" and t >= 7.0 and not dropped:
+                dropped.append(m)
+                continue
+            out.append(m)
+        return out
+
+    bench = _failsafe_disarmed(down_filter=down)
+    assert bench.core.mode == "disarmed"
+    k_press, cmds, acks = _arm_press_after(bench, 9.0)
+    # the firmware armed on the first one; its ACK was lost, so the same arm went again
+    assert [a.result for a in dropped] == [dialect.MAV_RESULT_ACCEPTED]
+    assert [(m.param1, m.param2, m.confirmation) for m in cmds] == [(1.0, 0.0, 0), (1.0, 0.0, 1)]
+    retry_k = [k for k, m in bench.sent("COMMAND_LONG") if k >= k_press]
+    assert (retry_k[1] - retry_k[0]) * TICK == _approx(0.5)
+    assert [a.result for a in acks] == [dialect.MAV_RESULT_ACCEPTED]
+    assert bench.core.mode == "armed"
+    assert bench.texts().count("arm accepted by the rover") == 2
+    assert bench.session.status(bench.now).pending_command is None
 
 
 def test_sequence_gaps_estimate_the_frame_loss_and_degrade_the_link():
