@@ -8,6 +8,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+import pytest
 
 from groundstation.operator_input import OperatorInput
 from groundstation.script_input import ScriptInput
@@ -27,6 +28,10 @@ AT_REST = [0, 0, 0, 0, 0, 8192, 0, 0, 0, 0, 0, 8192]  # raw IMU counts: 1 g on z
 ADC_30V_0A = [767, 512]  # 30 V through the 1/8 divider, 0 A on the ACS712 (2.5 V)
 
 Filter = Callable[[list, float], list]
+
+
+def _approx(x: float, abs_tol: float = 1e-9):
+    return pytest.approx(x, abs=abs_tol)
 
 
 def _frames(codec: MavCodec, data: bytes) -> list:
@@ -191,12 +196,6 @@ def test_a_lost_arm_command_is_sent_again_with_the_confirmation_counted():
     assert cmds[1][0] - cmds[0][0] == _approx(0.5)
     assert bench.core.mode == "armed"
     assert bench.texts().count("arm accepted by the rover") == 1
-
-
-def _approx(x: float):
-    import pytest
-
-    return pytest.approx(x, abs=1e-9)
 
 
 def test_a_lost_ack_makes_the_command_go_again_and_the_second_ack_is_taken():
@@ -395,10 +394,10 @@ def test_sequence_gaps_estimate_the_frame_loss_and_degrade_the_link():
     recent = [lose for t, lose in dropped if t > bench.now - TICK - LOSS_WINDOW_S]
     truth = sum(recent) / len(recent)
     status = bench.session.status(bench.now - TICK)
-    assert status.loss_fraction == _approx_rel(truth, 0.02)
+    assert status.loss_fraction == _approx(truth, 0.02)
     assert bench.session.link_state == "degraded"
     assert any("rover frames lost" in t for t in bench.texts())
-    assert bench.session.link_quality_pct == _approx_rel(100.0 * (1.0 - truth), 2.0)
+    assert bench.session.link_quality_pct == _approx(100.0 * (1.0 - truth), 2.0)
     summary = bench.session.summary()
     assert summary["frames_missing"] == sum(lose for _, lose in dropped)
 
@@ -406,12 +405,6 @@ def test_sequence_gaps_estimate_the_frame_loss_and_degrade_the_link():
     bench2.run_until(8.0, _hold())
     assert bench2.session.link_state == "connected"
     assert bench2.session.status(bench2.now - TICK).loss_fraction < 0.1
-
-
-def _approx_rel(x: float, abs_tol: float):
-    import pytest
-
-    return pytest.approx(x, abs=abs_tol)
 
 
 def test_manual_control_keeps_25hz_on_average_when_ticked_with_jitter():
@@ -503,6 +496,6 @@ def test_a_scripted_operator_drives_the_twin_through_the_session(tmp_path):
     assert pilot.core.mode == "armed"
     assert "arm accepted by the rover" in [e.text for e in link.events]
     speed = float(pilot.core.estimates[0])
-    assert speed == _approx_rel(0.5, 0.1)
+    assert speed == _approx(0.5, 0.1)
     # 4.5 s at up to 0.5 m/s after the step: it went forward, not further than that allows
     assert 0.5 < float(twin.truth().pos[0]) - x0 < 0.5 * 4.5
