@@ -106,17 +106,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """``spherebench demo``: the built-in demo scenario, with a JSON summary and a PNG plot."""
-    out = Path(args.out)
-    ns = argparse.Namespace(
-        scenario="demo", seed=None, duration=None, json=False,
-        trace=str(out / "demo_trace.csv"), plot=str(out / "demo.png"),
-    )  # fmt: skip
-    result = run_and_report(ns)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "demo.json").write_text(json.dumps(finite_json(result.summary), indent=2) + "\n")
-    _print_human(result.summary)
-    print(f"  wrote {out / 'demo.json'}, {out / 'demo.png'} and {out / 'demo_trace.csv'}")
+    """``spherebench demo``: twin + bridge + ground station on loopback, a scripted mission,
+    its log, Rerun recording, summary and plot (spherebench.demo)."""
+    from spherebench.demo import run_demo
+    from spherebench.gcs_cli import format_summary
+
+    summary = run_demo(Path(args.out), viewer=args.viewer)
+    print("\n".join(format_summary(summary)))
+    print("  wrote " + ", ".join(summary["files"].values()))
     return 0
 
 
@@ -259,8 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, help="override the scenario's duration (s)")
     s.set_defaults(func=cmd_sim)
 
-    d = sub.add_parser("demo", help="run the demo scenario and write JSON + PNG (headless)")
+    d = sub.add_parser("demo", help="twin + bridge + ground station on loopback (headless)")
     d.add_argument("--out", default="out", help="output folder (default: out)")
+    d.add_argument(
+        "--viewer", choices=("none", "auto", "spawn", "web"), default="none",
+        help="Rerun viewer while it runs (default none: the .rrd is saved either way)",
+    )  # fmt: skip
     d.set_defaults(func=cmd_demo)
 
     t = sub.add_parser("targets", help="closed-loop targets: twin vs thesis vs target")

@@ -169,7 +169,14 @@ def _one_line_errors(command: str, fn: Any) -> Any:
 
 def cmd_gcs(args: argparse.Namespace) -> int:
     """``spherebench gcs``: drive rover ``--rover`` through the bridge until the script ends,
-    ``--duration`` passes or SIGINT / SIGTERM."""
+    ``--duration`` passes or SIGINT / SIGTERM; prints the mission's summary."""
+    _report(run_gcs(args), args.json)
+    return 0
+
+
+def run_gcs(args: argparse.Namespace) -> dict:
+    """The ground station of ``spherebench gcs`` (its flags in ``args``) until it ends; returns
+    the mission's summary (GroundStation.summary, plus the log's path)."""
     from bridge.session import check_rover
     from groundstation.app import ZenohGroundStation
     from spherebench.live import _stop_on_signals
@@ -207,8 +214,9 @@ def cmd_gcs(args: argparse.Namespace) -> int:
             source.close()
         if zs is not None:
             zs.close()
-    _report(station.summary(), args.json)
-    return 0
+    summary = station.summary()
+    summary["log"] = None if station.parts.log is None else str(station.parts.log.path)
+    return summary
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -281,6 +289,9 @@ def format_summary(s: dict) -> list[str]:
     def f(x: float | None, fmt: str, unit: str) -> str:
         return "n/a" if x is None else f"{x:{fmt}} {unit}"
 
+    def minutes(x: float | None) -> str:
+        return "n/a" if x is None else "> 24 h" if x > 1440 else f"{x:.0f} min"
+
     est, bat = s["estimator"], s["battery"] or {}
     lines = [
         f"mission: {f(s['rover_time_s'], '.1f', 's')} of rover time, mode {s['mode']}",
@@ -289,15 +300,23 @@ def format_summary(s: dict) -> list[str]:
         f"  pendulum estimate vs twin truth: RMS {f(est['rms_deg'], '.2f', 'deg')}, max "
         f"{f(est['max_deg'], '.2f', 'deg')} ({est['truth']})",
         f"  battery: SoC {f(bat.get('soc_pct'), '.1f', '%')}, charge used "
-        f"{f(bat.get('charge_used_ah'), '.3f', 'Ah')}, remaining "
-        f"{f(bat.get('remaining_min'), '.0f', 'min')} at the present draw, "
-        f"{f(bat.get('remaining_nominal_min'), '.0f', 'min')} at the nominal mix",
+        f"{f(bat.get('charge_used_ah'), '.4f', 'Ah')}, remaining "
+        f"{minutes(bat.get('remaining_min'))} at the present draw, "
+        f"{minutes(bat.get('remaining_nominal_min'))} at the nominal mix",
         f"  frames: {s['frames']['up']} up, {s['frames']['down']} down, "
         f"{s['frames']['bad_crc']} bad CRC; {len(s['events'])} events",
     ]
     link = s.get("link")
     if link:
-        lines.append(f"  link: {link.get('state', link)}")
+        got, missing = link["frames_received"], link["frames_missing"]
+        pct = 100.0 * missing / (got + missing) if got + missing else 0.0
+        lines.append(
+            f"  link {link['link_state']} at the end: {got} rover frames, {missing} missing "
+            f"({pct:.1f} %); {link['manual_control_sent']} MANUAL_CONTROL and "
+            f"{link['commands_sent']} commands sent"
+        )
+    if s.get("failed_parts"):
+        lines.append(f"  parts that failed: {s['failed_parts']}")
     return lines
 
 

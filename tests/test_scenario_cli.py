@@ -163,13 +163,6 @@ def test_thesis_test2_opposite_currents_tilt_the_pendulum_sideways():
     assert np.abs(result.trace["forward_deg"]).max() < np.abs(lat).max()
 
 
-def test_demo_writes_json_and_png_headless(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
-    summary = json.loads((tmp_path / "demo.json").read_text())
-    assert summary["scenario"] == "demo" and summary["warnings"] == []
-    assert (tmp_path / "demo.png").stat().st_size > 10_000
-
-
 def test_same_scenario_and_seed_give_identical_trace_and_sensor_samples():
     sc = scenario(duration=2.0, drive={"mode": "open-loop", "currents": [[0.0, 2.0, 1.0]]})
     runs = []

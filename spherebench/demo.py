@@ -1,0 +1,78 @@
+"""``spherebench demo``: the whole bench on loopback, headless.
+
+Three Zenoh peer sessions in one process, on explicit 127.0.0.1 ports with multicast scouting
+off, as three machines would be: the live twin (``demo_mission``: flat ground and an 8 deg
+ramp, C firmware in the loop, NRF24 link model) paced at real time, the bridge routing to it,
+and the ground station (``spherebench gcs`` itself) flying the scripted mission
+``groundstation/scripts/demo_mission.toml``: straight, stop, a circle, up the ramp, hold on
+the incline, back down, disarm. It writes into ``--out``:
+
+    demo.tlog (+ .json)  the mission log, both directions (resim and replay read it)
+    demo.rrd             the Rerun recording (rerun demo.rrd to look at it)
+    demo.json            the ground station's summary
+    demo.png             path, speed, lateral angle and pack from the log
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from bridge.core import Bridge
+from bridge.session import ZenohOptions, free_loopback_ports, open_session
+from groundstation.script_input import SCRIPTS_DIR
+from sim.scenario import load_scenario
+from spherebench.output import finite_json
+
+ROVER = "demo"
+SCENARIO = "demo_mission"
+SCRIPT = SCRIPTS_DIR / "demo_mission.toml"
+
+
+def run_demo(
+    out: Path, viewer: str = "none", rate: float = 1.0, script: Path = SCRIPT
+) -> dict[str, Any]:
+    """Fly the demo mission (see the module docstring; ``script``: another mission script)
+    with the twin at ``rate`` x real time; returns the ground station's summary with the files
+    written."""
+    from spherebench.gcs_cli import run_gcs
+    from spherebench.live import LiveTwin
+    from spherebench.mission_plot import plot_mission
+
+    out.mkdir(parents=True, exist_ok=True)
+    p_twin, p_bridge = free_loopback_ports(2)
+    twin_ep, bridge_ep = f"tcp/127.0.0.1:{p_twin}", f"tcp/127.0.0.1:{p_bridge}"
+    scenario = load_scenario(SCENARIO)
+    ts = open_session(ZenohOptions(listen=(twin_ep,)))
+    bs = open_session(ZenohOptions(listen=(bridge_ep,), connect=(twin_ep,)))
+    twin = LiveTwin(ts, ROVER, scenario, rate=rate)
+    bridge = Bridge(bs, ROVER, "twin")
+    print(
+        f"demo: twin ({scenario.name}) on {twin_ep}, bridge on {bridge_ep}, ground station "
+        f"flying {script.name} ({viewer} viewer)",
+        file=sys.stderr,
+    )
+    try:
+        twin.start()
+        bridge.start()
+        args = argparse.Namespace(
+            rover=ROVER, script=str(script), keyboard=False, joystick=False, mapping=None,
+            joystick_index=0, save=str(out / "demo.rrd"), viewer=viewer,
+            log=str(out / "demo.tlog"), no_log=False, mavlink_out=None, duration=None,
+            json=False, listen=None, connect=[bridge_ep], multicast_scouting=False,
+        )  # fmt: skip
+        summary = run_gcs(args)
+    finally:
+        bridge.stop()
+        twin.stop()
+        bs.close()
+        ts.close()
+    if twin.error is not None:
+        raise RuntimeError(f"the twin failed: {twin.error}")
+    plot_mission(out / "demo.tlog", out / "demo.png", "spherebench demo: the ground station's view")
+    summary["files"] = {k: str(out / f"demo.{k}") for k in ("tlog", "rrd", "json", "png")}
+    (out / "demo.json").write_text(json.dumps(finite_json(summary), indent=2) + "\n")
+    return summary
