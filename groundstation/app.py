@@ -11,6 +11,7 @@ in the caller's thread does everything else every LOOP_PERIOD_S of wall time.
 from __future__ import annotations
 
 import json
+import math
 import queue
 import threading
 import time
@@ -26,6 +27,24 @@ LOOP_PERIOD_S = 0.01
 by the session on its own period; this only bounds its jitter)."""
 
 
+STATUS_PERIOD_S = 1.0
+"""Wall time between two status lines on the terminal."""
+
+
+def status_line(station: GroundStation, now: float) -> str:
+    """The operator's one-line view: the session's link line, then speed, lateral angle and
+    battery (what a pilot glances at)."""
+    v, b = station.vehicle, station.battery_estimate
+    parts = [station.session.status_line(now)] if station.session is not None else []
+    if v.speed_mps is not None:
+        parts.append(f"{v.speed_mps:+.2f} m/s")
+    if v.lateral_rad is not None:
+        parts.append(f"lateral {math.degrees(v.lateral_rad):+.1f} deg")
+    if b is not None and math.isfinite(b.soc):
+        parts.append(f"SoC {100 * b.soc:.0f} %")
+    return " | ".join(parts)
+
+
 class ZenohGroundStation:
     """``station`` on the keys of ``rover`` over an open Zenoh ``session``."""
 
@@ -35,8 +54,11 @@ class ZenohGroundStation:
         rover: str,
         station: GroundStation,
         clock: Callable[[], float] = time.monotonic,
+        show: Callable[[str], None] | None = None,
     ) -> None:
-        """Declares the subscribers and the publisher now; ``close()`` undeclares them."""
+        """Declares the subscribers and the publisher now; ``close()`` undeclares them.
+        ``show(line)`` gets the status line (link, rover mode, speed, battery) every
+        STATUS_PERIOD_S."""
         import zenoh
 
         self.keys = Keys(rover)
@@ -58,6 +80,8 @@ class ZenohGroundStation:
         self.peer_alive: bool | None = None
         self.bridge_seen = False
         self.bytes_up = 0
+        self.show = show
+        self._next_show = 0.0
 
     def _on_rx(self, sample: Any) -> None:
         self._rx.put((self.clock(), sample.payload.to_bytes()))
@@ -101,6 +125,9 @@ class ZenohGroundStation:
         log = st.parts.log
         if log is not None:
             st.guard("log", log.maybe_flush, st.parts.wall_us(now))
+        if self.show is not None and now >= self._next_show:
+            self._next_show = now + STATUS_PERIOD_S
+            self.show(status_line(st, now))
 
     def _bridge_status(self, status: dict) -> None:
         now = self.clock()

@@ -32,7 +32,8 @@ MISSIONS_DIR = Path("missions")
 
 
 def _print_event(ev: Event) -> None:
-    print(f"gcs: [{ev.level}] {ev.text}", file=sys.stderr, flush=True)
+    start = "\r\x1b[2K" if sys.stderr.isatty() else ""  # over the status line, if any
+    print(f"{start}gcs: [{ev.level}] {ev.text}", file=sys.stderr, flush=True)
 
 
 def pendulum_filter() -> Any:
@@ -93,6 +94,15 @@ def close_station(station: GroundStation) -> None:
                 print(f"gcs: closing {type(part).__name__}: {exc}", file=sys.stderr)
     if p.log is not None:
         p.log.close()
+
+
+def _status_printer() -> Any:
+    """Prints the status line in place on the terminal (stderr)."""
+
+    def show(line: str) -> None:
+        print(f"\r\x1b[2K{line}", end="", file=sys.stderr, flush=True)
+
+    return show
 
 
 def _input(args: argparse.Namespace) -> Any:
@@ -201,7 +211,8 @@ def run_gcs(args: argparse.Namespace) -> dict:
         log = _mission_log(args, rover, started, f"zenoh {', '.join(connect)}", twin)
         station = open_station(args, rover, started, with_session=True, log=log)
         station.parts.input = source
-        app = ZenohGroundStation(zs, rover, station)
+        show = _status_printer() if sys.stderr.isatty() and not args.json else None
+        app = ZenohGroundStation(zs, rover, station, show=show)
         stop = threading.Event()
         until = source.finished if hasattr(source, "finished") else None
         with _stop_on_signals(stop):
