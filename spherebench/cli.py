@@ -4,7 +4,6 @@ spherebench sim SCENARIO [--json] [--trace FILE.csv] [--plot FILE.png]
 spherebench sim --list
 spherebench bench sim [--duration S] [--json]
 spherebench bench link [--duration S] [--seed N] [--json]
-spherebench demo [--out DIR]
 spherebench targets [--seed N] [--json] [--plot DIR]
 spherebench record-tlog --scenario NAME|FILE --out FILE.tlog [--duration S] [--start-unix S]
 spherebench bench bridge [--seconds S] [--json]
@@ -12,6 +11,11 @@ spherebench energy [--json]
 spherebench bench battery [--scenario FILE.toml] [--calibration FILE.toml] [--json]
 spherebench twin --rover R [--scenario NAME|FILE] [--rate X] [--listen EP] [--connect EP]
 spherebench bridge --rover R --endpoint twin|serial:PORT[@BAUD]|replay:FILE.tlog[@SPEED]
+spherebench gcs --rover R [--joystick | --keyboard | --script FILE] [--save FILE.rrd] ...
+spherebench replay FILE.tlog [--speed X] [--from S] [--fast] [--save FILE.rrd]
+spherebench resim FILE.tlog [--firmware-param NAME=VALUE]... [--json]
+spherebench bench estimator [--scenario FILE.toml] [--seed N] [--json]
+spherebench demo [--out DIR] [--viewer none|auto|spawn|web]
 """
 
 from __future__ import annotations
