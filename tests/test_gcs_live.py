@@ -198,3 +198,20 @@ def test_an_outside_gcs_on_mavlink_out_sees_the_rover_and_its_position(mission):
     assert not [m for m in msgs if m.get_type() == "BAD_DATA"]  # no dialect frames leaked
     pos = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
     assert pos and pos[-1].x == pytest.approx(s["position_m"][0], abs=0.1)
+
+
+def test_the_missions_rerun_recording_holds_the_plots_the_station_showed(mission):
+    from rerun.chunk import RrdReader
+
+    tmp, _, _ = mission
+    counts: dict[str, int] = {}
+    for ch in RrdReader(tmp / "m.rrd").stream().collect().stream():
+        if not ch.is_static:
+            counts[ch.entity_path] = counts.get(ch.entity_path, 0) + ch.to_record_batch().num_rows
+    for path in ("/plots/speed/speed_mps", "/plots/speed/speed_ref_mps",
+                 "/plots/lateral/lateral_est_deg", "/plots/soc/soc_pct", "/events"):  # fmt: skip
+        assert counts.get(path, 0) > 0, (path, sorted(counts))
+    # 10 Hz of rover time over the span the ground station heard the rover
+    heard_s = MissionLog.open(tmp / "m.tlog").duration_s
+    assert counts["/plots/speed/speed_mps"] == pytest.approx(10 * heard_s, rel=0.15)
+    assert any(p.startswith("/world/rover") for p in counts)

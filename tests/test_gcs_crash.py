@@ -1,0 +1,70 @@
+"""A ground station killed with SIGKILL mid-mission leaves a readable mission log that ends at
+most 1 s before the kill: the real ``spherebench gcs`` process, the live twin and the bridge on
+loopback Zenoh."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from bridge.core import Bridge
+from bridge.session import free_loopback_ports as free_ports
+from groundstation.mission_log import MissionLog
+from sim.scenario import load_scenario
+from spherebench.live import LiveTwin
+
+from .zenoh_helpers import ep, peer
+
+ROVER = "crash1"
+SCRIPT = """
+duration = 60.0
+reference = [[0.0, 0.0, 0.0], [1.5, 0.5, 0.0]]
+enable = [[1.2, 60.0]]
+arm = [1.0]
+"""
+
+
+def test_a_killed_ground_station_leaves_a_readable_log_missing_at_most_1s(tmp_path):
+    script = tmp_path / "s.toml"
+    script.write_text(SCRIPT)
+    log_path = tmp_path / "m.tlog"
+    p_twin, p_bridge = free_ports(2)
+    ts = peer(listen=(ep(p_twin),))
+    bs = peer(listen=(ep(p_bridge),), connect=(ep(p_twin),))
+    twin = LiveTwin(ts, ROVER, load_scenario("demo"), rate=1.0)
+    twin.start()
+    bridge = Bridge(bs, ROVER, "twin")
+    bridge.start()
+    cmd = [
+        *(sys.executable, "-m", "spherebench", "gcs", "--rover", ROVER),
+        *("--connect", ep(p_bridge), "--script", str(script)),
+        *("--viewer", "none", "--log", str(log_path)),
+    ]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:  # wait until it drives
+            line = proc.stderr.readline()
+            if "rover armed" in line or not line:
+                break
+        assert "rover armed" in line, "the ground station never armed the rover"
+        time.sleep(2.5)
+        killed_unix = time.time()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+        bridge.stop()
+        twin.stop()
+        bs.close()
+        ts.close()
+    log = MissionLog.open(log_path)
+    assert not log.complete  # the sidecar says the mission did not end cleanly
+    last_s = log.records[-1].t_us * 1e-6
+    assert killed_unix - last_s <= 1.0
+    assert len(log.uplink) > 50 and len(log.downlink) > 200  # both ways, up to the end
