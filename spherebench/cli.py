@@ -316,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench.bench_estimator import add_parsers as add_bench_estimator
 
     add_bench_estimator(bsub)
+    from spherebench.bench_replay import add_parsers as add_bench_replay
+
+    add_bench_replay(bsub)
 
     from spherebench.live import add_parsers
 
