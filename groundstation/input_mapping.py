@@ -31,12 +31,11 @@ usual RC expo ``y = (1 - e) x' + e x'^3``; the reference is ``y * max``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from groundstation.operator_input import InputError
+from groundstation.operator_input import InputError, read_toml
 from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
 MAPPINGS_DIR = Path(__file__).resolve().parent / "mappings"
@@ -191,15 +190,6 @@ def load_mapping(path: str | Path) -> JoystickMapping:
     """Read and check a mapping file. Raises MappingError (one line) when it is missing, not
     TOML, or has a bad entry."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MappingError(
-            f"mapping {p}: cannot read it ({exc.strerror}): give an existing file "
-            f"(e.g. {DEFAULT_MAPPING})"
-        ) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MappingError(f"mapping {p}: not valid TOML ({exc})") from None
+    hint = f"give an existing file (e.g. {DEFAULT_MAPPING})"
+    data = read_toml(p, "mapping", hint, MappingError)
     return parse_mapping(data, str(p))

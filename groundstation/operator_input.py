@@ -26,6 +26,22 @@ class InputError(ValueError):
         self.reason = reason if reason is not None else message
 
 
+def read_toml(path: str | Path, what: str, hint: str, error: type[InputError]) -> dict:
+    """The TOML table of the ``what`` file ``path`` ("mapping", "script"); ``error`` (one
+    line, ending in ``hint`` when the file cannot be read) when it is missing or not TOML."""
+    import tomllib
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"{what} {p}: cannot read it ({exc.strerror}): {hint}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {p}: not valid TOML ({exc})") from None
+
+
 @dataclass(frozen=True)
 class OperatorInput:
     """One sample of the operator's intent.

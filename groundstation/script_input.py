@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import bisect
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from groundstation.operator_input import InputError, OperatorInput
+from groundstation.operator_input import InputError, OperatorInput, read_toml
 from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
 SOURCE = "script"
@@ -143,17 +142,7 @@ def parse_script(data: dict[str, Any], origin: str) -> Script:
 def load_script(path: str | Path) -> Script:
     """Read and check a script file. Raises ScriptError (one line)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScriptError(
-            f"script {p}: cannot read it ({exc.strerror}): give an existing file "
-            f"(examples in {SCRIPTS_DIR})"
-        ) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScriptError(f"script {p}: not valid TOML ({exc})") from None
+    data = read_toml(p, "script", f"give an existing file (examples in {SCRIPTS_DIR})", ScriptError)
     return parse_script(data, str(p))
 
 
