@@ -16,7 +16,7 @@ NATIVE_CFLAGS := -O2 -std=c99 -Wall -Wextra -Werror -fPIC -shared
 
 BUILD_DEBS := gcc make
 FUZZ_DEBS := clang libclang-rt-dev
-TEST_DEBS := $(BUILD_DEBS) libcmocka-dev gcc-avr binutils-avr avr-libc simavr $(FUZZ_DEBS)
+TEST_DEBS := $(BUILD_DEBS) libcmocka-dev gcc-avr binutils-avr avr-libc simavr libsimavr-dev $(FUZZ_DEBS)
 
 .PHONY: setup build-deps test-deps fuzz-deps sync protocol protocol-tests protocol-fuzz-smoke \
 	fuzz-protocol native firmware demo test bench avr-bench clean

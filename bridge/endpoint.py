@@ -7,6 +7,9 @@ behind it; the user picks one with an endpoint string:
     twin[:ROVER]                 the twin process over Zenoh (bridge.twin_endpoint); ROVER
                                  defaults to the bridge's own rover name
     serial:PORT[@BAUD]           a USB radio gateway (bridge.serial_endpoint), BAUD 115200
+    serial-raw:PORT[@BAUD]       the rover's own MAVLink serial port: a USB-serial cable, a
+                                 telemetry radio that passes bytes (SiK), or the AVR firmware in
+                                 simavr on a pty (bridge.raw_serial_endpoint), BAUD 115200
     replay:FILE.tlog[@SPEED]     a recorded mission (bridge.replay_endpoint), SPEED 1.0 x
 
 Kinds are registered by name and imported only when used (python-can's interface registry is
@@ -31,12 +34,15 @@ DEFAULT_BAUD = 115_200
 DEFAULT_REPLAY_SPEED = 1.0
 """Replay pace when the endpoint string gives none, x recorded time."""
 
-ACCEPTED_FORMS = "twin[:ROVER], serial:PORT[@BAUD], replay:FILE.tlog[@SPEED]"
+ACCEPTED_FORMS = (
+    "twin[:ROVER], serial:PORT[@BAUD], serial-raw:PORT[@BAUD], replay:FILE.tlog[@SPEED]"
+)
 """The endpoint strings parse_endpoint accepts, for error messages and --help."""
 
 BACKENDS: dict[str, str] = {
     "twin": "bridge.twin_endpoint:TwinEndpoint",
     "serial": "bridge.serial_endpoint:SerialEndpoint",
+    "serial-raw": "bridge.raw_serial_endpoint:RawSerialEndpoint",
     "replay": "bridge.replay_endpoint:ReplayEndpoint",
 }
 """Endpoint kind -> "module:Class", imported on first use."""
@@ -52,8 +58,8 @@ class EndpointError(RuntimeError):
 class EndpointSpec:
     """A parsed endpoint string.
 
-    ``args`` by kind: twin {"rover": str | None}; serial {"port": str, "baud": int (bit/s)};
-    replay {"path": str, "speed": float (x recorded time, > 0)}.
+    ``args`` by kind: twin {"rover": str | None}; serial and serial-raw {"port": str, "baud":
+    int (bit/s)}; replay {"path": str, "speed": float (x recorded time, > 0)}.
     """
 
     kind: str
@@ -65,8 +71,8 @@ class EndpointSpec:
         a = self.args
         if self.kind == "twin":
             return f"twin:{a['rover']}" if a.get("rover") else "twin"
-        if self.kind == "serial":
-            return f"serial:{a['port']}@{a['baud']}"
+        if self.kind in ("serial", "serial-raw"):
+            return f"{self.kind}:{a['port']}@{a['baud']}"
         if self.kind == "replay":
             return f"replay:{a['path']}@{a['speed']:g}"
         return self.kind
@@ -154,7 +160,7 @@ def parse_endpoint(text: str) -> EndpointSpec:
     target, at, option = rest.rpartition("@") if "@" in rest else (rest, "", "")
     if not target:
         raise ValueError(f"endpoint {text!r} has no port or file; accepted: {ACCEPTED_FORMS}")
-    if kind == "serial":
+    if kind in ("serial", "serial-raw"):
         baud = DEFAULT_BAUD
         if at:
             if not option.isdigit() or int(option) <= 0:
@@ -163,7 +169,7 @@ def parse_endpoint(text: str) -> EndpointSpec:
                     f"accepted: {ACCEPTED_FORMS}"
                 )
             baud = int(option)
-        return EndpointSpec("serial", {"port": target, "baud": baud})
+        return EndpointSpec(kind, {"port": target, "baud": baud})
     speed = DEFAULT_REPLAY_SPEED
     if at:
         try:

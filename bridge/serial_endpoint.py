@@ -25,7 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict
-from typing import Any
+from typing import Any, ClassVar
 
 from bridge.endpoint import Endpoint, EndpointContext, EndpointError, EndpointSpec
 from bridge.gateway_framing import (
@@ -91,16 +91,19 @@ class FrameBoundaries:
         return last
 
 
-def open_error_line(port: str, exc: BaseException) -> str:
-    """One line for a port that does not open: what went wrong and what to do."""
+def open_error_line(
+    port: str, exc: BaseException, kind: str = "serial", device: str = "the radio gateway"
+) -> str:
+    """One line for a port that does not open: what went wrong and what to do. ``kind``: the
+    endpoint kind the line names; ``device``: what the user plugs in."""
     code = getattr(exc, "errno", None)
     if not isinstance(code, int) and exc.args and isinstance(exc.args[0], int):
         code = exc.args[0]
     text = str(exc)
-    where = f"serial:{port}"
+    where = f"{kind}:{port}"
     if code == errno.ENOENT or "No such file" in text or "FileNotFound" in text:
         return (
-            f"{where}: no such port - plug the radio gateway in, or check the name "
+            f"{where}: no such port - plug {device} in, or check the name "
             "(ls /dev/serial/by-id/ /dev/ttyUSB* /dev/ttyACM*)"
         )
     if code in (errno.EACCES, errno.EPERM):
@@ -118,6 +121,8 @@ class SerialEndpoint(Endpoint):
 
     calls_wakeup = True
     """The reader thread wakes the bridge when rover bytes arrive and when alive() changes."""
+    DEVICE: ClassVar[str] = "the radio gateway"
+    """What the user plugs in, for one-line errors."""
 
     def __init__(
         self,
@@ -132,6 +137,7 @@ class SerialEndpoint(Endpoint):
         super().__init__(spec, context)
         self.port_name: str = str(spec.args["port"])
         self.baud: int = int(spec.args.get("baud", 115_200))
+        self._where = f"{spec.kind}:{self.port_name}"
         self._clock = clock
         self._status_period = radio_status_period_s
         self._lock = threading.Lock()
@@ -167,18 +173,16 @@ class SerialEndpoint(Endpoint):
             import serial
         except ModuleNotFoundError:
             raise EndpointError(
-                f"serial:{self.port_name}: pyserial is not installed (run `python3 -m uv sync`)"
+                f"{self._where}: pyserial is not installed (run `python3 -m uv sync`)"
             ) from None
         self._serial_mod = serial
         self._stop.clear()
         ser = self._try_open()
         if ser is None:
-            raise EndpointError(self._last_error or f"serial:{self.port_name}: cannot open")
+            raise EndpointError(self._last_error or f"{self._where}: cannot open")
         with self._lock:
             self._ser = ser
-        self._thread = threading.Thread(
-            target=self._reader, name=f"serial:{self.port_name}", daemon=True
-        )
+        self._thread = threading.Thread(target=self._reader, name=self._where, daemon=True)
         self._thread.start()
 
     def send(self, data: bytes) -> None:
@@ -312,15 +316,19 @@ class SerialEndpoint(Endpoint):
                 exclusive=True,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
-            self._last_error = open_error_line(self.port_name, exc)
+            self._last_error = open_error_line(self.port_name, exc, self.spec.kind, self.DEVICE)
             return None
-        try:
-            ser.write(b"\x00")  # end whatever partial frame the gateway holds
-        except (serial.SerialException, OSError):
-            pass
-        self._decoder.resync()
+        self._on_open(ser)
         self._last_error = None
         return ser
+
+    def _on_open(self, ser: Any) -> None:
+        """A port just (re)opened: end whatever partial frame the gateway holds, and resync."""
+        try:
+            ser.write(b"\x00")
+        except (self._serial_mod.SerialException, OSError):
+            pass
+        self._decoder.resync()
 
     def _flush_locked(self) -> None:
         """Write what the port takes now (non-blocking); the rest waits for the next call."""
@@ -330,7 +338,7 @@ class SerialEndpoint(Endpoint):
         try:
             n = ser.write(self._out)
         except Exception as exc:  # any port failure is a lost port
-            self._last_error = f"serial:{self.port_name}: write failed ({exc})"
+            self._last_error = f"{self._where}: write failed ({exc})"
             return
         del self._out[: n or 0]
 
@@ -376,7 +384,7 @@ class SerialEndpoint(Endpoint):
         self._lost_at = self._clock()
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         self._last_error = (
-            f"serial:{self.port_name}: port lost ({reason}) - reconnecting every "
+            f"{self._where}: port lost ({reason}) - reconnecting every "
             f"{RECONNECT_S:g} s; check the USB cable"
         )
         self.context.wakeup()

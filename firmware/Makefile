@@ -1,9 +1,12 @@
 # rover_core builds.
 #   make host        build/host/librover_core.so  (the library the twin loads, software in the loop)
 #   make test        build and run the cmocka unit tests on the host
-#   make avr         build/avr/rover_core.elf for the ATmega2560 (core + MAVLink link + UART1
-#                    radio port) + size report: flash, static RAM, worst-case stack (fails above
-#                    budget)
+#   make avr         build/avr/rover_core.elf and .hex for the ATmega2560 (core + MAVLink link +
+#                    UART1 radio port) + size report: flash, static RAM, worst-case stack (fails
+#                    above budget)
+#   make avr-sim     the same with the radio on UART0 (build/avr/rover_core_uart0.elf, .hex) and
+#                    build/host/simavr_pty, which runs it in simavr with UART0 on a pty
+#   make avr-sim-cost  its tick cost in simavr, armed over MAVLink through the pty (run_sim.py)
 #   make avr-bench   rc_link_rx / rc_tick / rc_link_tx cost on the ATmega2560, driven over
 #                    MAVLink by a ground station on the AVR, measured in simavr (JSON line last)
 CC ?= gcc
@@ -14,6 +17,10 @@ MAVLINK_INC ?= ../build/protocol/c
 CFLAGS_COMMON := -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -isystem $(MAVLINK_INC)
 HOST_CFLAGS := $(CFLAGS_COMMON) -O2 -fPIC
 SRC := src/rc_core.c src/rc_estimator.c src/rc_control.c src/rc_link.c src/rc_link_tx.c
+# The Arduino Mega drivers (avr/drivers, avr/DRIVERS.md): their pure parts (every file but the
+# *_avr.c hardware parts) also build into the host tests tests/test_drv_*.c.
+DRV_SRC := $(filter-out %_avr.c,$(wildcard avr/drivers/*.c))
+DRV_HDR := $(wildcard avr/drivers/*.h)
 HDR := include/rover_core.h include/rover_link.h src/rc_internal.h src/rc_link_internal.h \
 	$(MAVLINK_INC)/spherebench/mavlink.h
 TESTS := $(wildcard tests/test_*.c)
@@ -29,16 +36,18 @@ AVR_CFLAGS := -mmcu=$(AVR_MCU) -Os -std=c99 -Wall -Wextra -Werror -pedantic -Iin
 AVR_LDFLAGS := -Wl,--gc-sections
 # avr/mavlink_avr.[ch]: the MAVLink library's message table in flash, no signing code (2.6 KB
 # of RAM otherwise: avr-gcc keeps const data in RAM)
-AVR_SRC := avr/main.c avr/mavlink_avr.c $(SRC)
-AVR_HDR := $(HDR) avr/mavlink_avr.h
+AVR_SRC := avr/main.c avr/mavlink_avr.c $(SRC) $(wildcard avr/drivers/*.c)
+AVR_HDR := $(HDR) avr/mavlink_avr.h $(DRV_HDR)
 AVR_RAM_BUDGET_PCT := 50
 # One object per source, each with its -fstack-usage frame sizes (.su) next to it: size_report.py
 # adds them up along the ELF's call graph for the worst-case stack.
 AVR_FLIGHT_OBJ := $(patsubst %.c,build/avr/flight/%.o,$(notdir $(AVR_SRC)))
 AVR_BENCH_OBJ := $(patsubst %.c,build/avr/bench/%.o,$(notdir $(AVR_SRC)))
-vpath %.c avr src
+AVR_UART0_OBJ := $(patsubst %.c,build/avr/uart0/%.o,$(notdir $(AVR_SRC)))
+SIMAVR_INC ?= /usr/include/simavr
+vpath %.c avr src avr/drivers
 
-.PHONY: host test avr avr-bench clean
+.PHONY: host test avr avr-bench avr-sim avr-sim-cost clean
 
 host: build/host/librover_core.so
 
@@ -50,10 +59,14 @@ build/host/test_%: tests/test_%.c $(SRC) $(HDR) $(TEST_HDR)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS_COMMON) -O1 -g -Isrc $< $(SRC) -o $@ -lcmocka -lm
 
+build/host/test_drv_%: tests/test_drv_%.c $(SRC) $(DRV_SRC) $(HDR) $(DRV_HDR) $(TEST_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS_COMMON) -O1 -g -Isrc -Iavr/drivers $< $(SRC) $(DRV_SRC) -o $@ -lcmocka -lm
+
 test: $(patsubst tests/%.c,build/host/%,$(TESTS))
 	@set -e; for t in $^; do echo "== $$t"; ./$$t; done
 
-avr: build/avr/rover_core.elf
+avr: build/avr/rover_core.elf build/avr/rover_core.hex
 	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
 		--su-dir build/avr/flight
 
@@ -63,6 +76,29 @@ build/avr/flight/%.o: %.c $(AVR_HDR)
 
 build/avr/rover_core.elf: $(AVR_FLIGHT_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
+
+build/avr/%.hex: build/avr/%.elf
+	avr-objcopy -O ihex -R .eeprom $< $@
+
+# The flight build with its radio on UART0, and the harness that runs it in simavr on a pty.
+build/avr/uart0/%.o: %.c $(AVR_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -DRC_RADIO_UART0 -fstack-usage -c $< -o $@
+
+build/avr/rover_core_uart0.elf: $(AVR_UART0_OBJ)
+	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
+
+build/host/simavr_pty: avr/simavr_pty.c
+	@mkdir -p $(dir $@)
+	$(CC) -std=c99 -O2 -Wall -Wextra -Werror -isystem $(SIMAVR_INC) $< -o $@ -lsimavr -lutil
+
+avr-sim: build/avr/rover_core_uart0.elf build/avr/rover_core_uart0.hex build/host/simavr_pty
+	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
+		--su-dir build/avr/uart0
+
+avr-sim-cost: avr-sim
+	cd .. && $(PYTHON) -m uv run --frozen python firmware/avr/run_sim.py \
+		--json-out firmware/build/avr/sim_cost.json
 
 # The measurement variant: the same core and link, a harness that plays the ground station and
 # times every rc_link_rx, rc_tick and rc_link_tx with Timer1.
@@ -79,3 +115,5 @@ avr-bench: build/avr/rover_core_bench.elf
 
 clean:
 	rm -rf build
+
+include hil/hil.mk

@@ -13,6 +13,16 @@
  * gateway exist (a later issue), a USB-serial adapter or a ground station's serial link stands
  * in on those pins; the NRF24 driver will replace the UART behind the same two rings.
  *
+ * RC_RADIO_UART0 build (build/avr/rover_core_uart0.elf, `make avr-sim`): the very same program
+ * with the radio port on UART0 (TX0 pin 1, RX0 pin 0: the Mega's USB-serial converter), so a
+ * rover on a USB cable is a MAVLink serial link (the bridge's serial-raw:PORT endpoint), and
+ * simavr's UART0 can be exposed as a pty (avr/simavr_pty.c).
+ *
+ * Both flight builds count what every tick costs in rc_loop_stats (Timer1 cycles from the tick's
+ * start to the end of its work, by the core's mode at the start of the tick, and the ticks that
+ * ran past their period): a debugger or simavr_pty reads it from RAM, the firmware never sends
+ * it (it costs ~0.3 % of a tick).
+ *
  * RC_AVR_BENCH build (build/avr/rover_core_bench.elf, run in simavr by avr/run_bench.py): the
  * same rings and the same calls, driven BENCH_TICKS ticks back to back by a ground station
  * that lives on the AVR: it packs MAVLink frames with the generated library (HEARTBEAT at 1 Hz,
@@ -78,10 +88,48 @@ static uint32_t cycles_now(uint32_t *overflows) {
     return (ovf << 16) | t;
 }
 
-/* ---- the radio port: UART1, two byte rings ------------------------------------------------- */
+/* ---- the radio port: UART1 (UART0 with RC_RADIO_UART0), two byte rings -------------------- */
+
+#if defined(RC_RADIO_UART0) && defined(RC_AVR_BENCH)
+#error "the bench build reports on UART0: RC_RADIO_UART0 is for the flight loop"
+#endif
+
+#ifdef RC_RADIO_UART0
+#define RADIO_UBRRn UBRR0
+#define RADIO_UCSRnA UCSR0A
+#define RADIO_UCSRnB UCSR0B
+#define RADIO_UCSRnC UCSR0C
+#define RADIO_UDRn UDR0
+#define RADIO_U2Xn U2X0
+#define RADIO_UCSZn1 UCSZ01
+#define RADIO_UCSZn0 UCSZ00
+#define RADIO_RXCIEn RXCIE0
+#define RADIO_RXENn RXEN0
+#define RADIO_TXENn TXEN0
+#define RADIO_DORn DOR0
+#define RADIO_FEn FE0
+#define RADIO_UDREn UDRE0
+#define RADIO_RX_vect USART0_RX_vect
+#else
+#define RADIO_UBRRn UBRR1
+#define RADIO_UCSRnA UCSR1A
+#define RADIO_UCSRnB UCSR1B
+#define RADIO_UCSRnC UCSR1C
+#define RADIO_UDRn UDR1
+#define RADIO_U2Xn U2X1
+#define RADIO_UCSZn1 UCSZ11
+#define RADIO_UCSZn0 UCSZ10
+#define RADIO_RXCIEn RXCIE1
+#define RADIO_RXENn RXEN1
+#define RADIO_TXENn TXEN1
+#define RADIO_DORn DOR1
+#define RADIO_FEn FE1
+#define RADIO_UDREn UDRE1
+#define RADIO_RX_vect USART1_RX_vect
+#endif
 
 #define RADIO_BAUD 115200UL
-/* U2X: UBRR1 = 16 gives 117647 baud, +2.1 % (what Arduino's Serial1.begin(115200) sets) */
+/* U2X: UBRRn = 16 gives 117647 baud, +2.1 % (what Arduino's Serial.begin(115200) sets) */
 #define RADIO_UBRR ((F_CPU + 4UL * RADIO_BAUD) / (8UL * RADIO_BAUD) - 1UL)
 #define RADIO_BAUD_ACTUAL (F_CPU / (8UL * (RADIO_UBRR + 1UL)))
 
@@ -160,29 +208,31 @@ static uint16_t link_tx(uint8_t *buf, uint16_t cap, uint32_t now_us) {
 }
 
 static void radio_init(void) {
-    UBRR1 = (uint16_t)RADIO_UBRR;
-    UCSR1A = _BV(U2X1);
-    UCSR1C = _BV(UCSZ11) | _BV(UCSZ10);           /* 8N1 */
-    UCSR1B = _BV(RXCIE1) | _BV(RXEN1) | _BV(TXEN1);
+    RADIO_UBRRn = (uint16_t)RADIO_UBRR;
+    RADIO_UCSRnA = _BV(RADIO_U2Xn);
+    RADIO_UCSRnC = _BV(RADIO_UCSZn1) | _BV(RADIO_UCSZn0); /* 8N1 */
+    RADIO_UCSRnB = _BV(RADIO_RXCIEn) | _BV(RADIO_RXENn) | _BV(RADIO_TXENn);
 }
 
-ISR(USART1_RX_vect) {
-    const uint8_t status = UCSR1A; /* the error flags belong to the byte in UDR1: read first */
-    const uint8_t c = UDR1;
-    if (status & _BV(DOR1)) ++rx_lost; /* at least one byte before this one was lost */
-    if (status & _BV(FE1)) {
+ISR(RADIO_RX_vect) {
+    const uint8_t status = RADIO_UCSRnA; /* the error flags belong to the byte in UDRn: first */
+    const uint8_t c = RADIO_UDRn;
+    if (status & _BV(RADIO_DORn)) ++rx_lost; /* at least one byte before this one was lost */
+    if (status & _BV(RADIO_FEn)) {
         ++rx_lost;
         return;
     }
     rx_push(c);
 }
 
-/* Polled transmit: feed UDR1 from the ring while it has room. The main loop calls this while
+/* Polled transmit: feed UDRn from the ring while it has room. The main loop calls this while
  * it waits for the next tick, so the UART idles during the tick's own work (half the period
  * on average, up to 95 % of it on the busiest ticks): the downlink carries at most the idle
- * share of 11.5 KB/s (the bench models exactly that). A UDRE1 interrupt would use it all. */
+ * share of 11.5 KB/s (the bench models exactly that). A UDRE interrupt would use it all. */
 static void radio_poll_tx(void) {
-    while (tx_tail != tx_head && (UCSR1A & _BV(UDRE1))) UDR1 = tx_ring[tx_tail++];
+    while (tx_tail != tx_head && (RADIO_UCSRnA & _BV(RADIO_UDREn))) {
+        RADIO_UDRn = tx_ring[tx_tail++];
+    }
 }
 
 /* Microseconds since boot, wrapping at 2^32 like rc_inputs.t_us (16 cycles per us). */
@@ -260,18 +310,58 @@ static __attribute__((noinline)) uint32_t core_boot(void) {
     return (uint32_t)(p.tick_s * 1e6f + 0.5f);
 }
 
+/* ---- what the ticks cost ------------------------------------------------------------------- */
+
+#define LOOP_STATS_MODES 4u /* calibrating, disarmed, armed, failsafe (enum rc_mode) */
+
+/* Timer1 cycles per tick, from the moment the loop stops waiting to the end of the tick's work
+ * (interrupts taken meanwhile included), by the core's mode at the start of the tick. The layout
+ * is fixed (avr-gcc packs it: no padding; little endian), avr/simavr_pty.c reads it from RAM by
+ * its symbol: version (1), then seq, which is odd while the loop updates the rest (a reader that
+ * sees it odd, or changed, reads again). */
+typedef struct {
+    uint32_t n, min, max; /* ticks, fewest and most cycles */
+    uint64_t sum;         /* cycles, summed */
+} rc_tick_cost_t;
+
+typedef struct {
+    uint32_t version;
+    uint32_t seq;
+    uint32_t period_cycles; /* the control period, Timer1 cycles */
+    uint32_t overruns;      /* ticks that ended after the next one was due */
+    rc_tick_cost_t mode[LOOP_STATS_MODES];
+} rc_loop_stats_t;
+
+__attribute__((used)) volatile rc_loop_stats_t rc_loop_stats;
+
+static void loop_stats_add(uint8_t mode, uint32_t cycles, uint8_t overran) {
+    if (mode >= LOOP_STATS_MODES) return;
+    rc_loop_stats.seq++;
+    volatile rc_tick_cost_t *m = &rc_loop_stats.mode[mode];
+    if (m->n == 0u || cycles < m->min) m->min = cycles;
+    if (cycles > m->max) m->max = cycles;
+    m->sum += cycles;
+    m->n++;
+    rc_loop_stats.overruns += overran;
+    rc_loop_stats.seq++;
+}
+
 int main(void) {
     DDRB |= _BV(PB7); /* pin 13 LED: toggles every tick */
     escon_init();
     const uint32_t tick_us = core_boot();
     rc_link_init(&radio, ROVER_SYSTEM_ID, ROVER_COMPONENT_ID);
     radio_init();
+    rc_loop_stats.period_cycles = tick_us * (F_CPU / 1000000UL);
+    rc_loop_stats.version = 1u;
     timebase_init();
     sei();
 
     uint32_t next_us = micros();
     for (uint32_t n = 0;; ++n) {
         while ((int32_t)(micros() - next_us) < 0) radio_poll_tx();
+        const uint32_t start = cycles_now(0);
+        const uint8_t mode = core.mode;
         const uint32_t t_us = next_us;
         next_us += tick_us;
 
@@ -282,6 +372,7 @@ int main(void) {
         radio_tx(t_us);
         radio_poll_tx();
         PINB = _BV(PB7);
+        loop_stats_add(mode, cycles_now(0) - start, (uint8_t)((int32_t)(micros() - next_us) >= 0));
     }
 }
 
