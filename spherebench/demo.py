@@ -18,18 +18,48 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from bridge.core import Bridge
 from bridge.session import ZenohOptions, free_loopback_ports, open_session
 from groundstation.script_input import SCRIPTS_DIR
-from sim.scenario import load_scenario
+from sim.scenario import Scenario, load_scenario
 from spherebench.output import finite_json
 
 ROVER = "demo"
 SCENARIO = "demo_mission"
 SCRIPT = SCRIPTS_DIR / "demo_mission.toml"
+
+
+@contextmanager
+def loopback_twin_and_bridge(
+    rover: str, scenario: Scenario, rate: float = 1.0
+) -> Iterator[tuple[Any, Bridge, str]]:
+    """The live twin of ``scenario`` and a bridge routing to it, each on its own Zenoh peer
+    session on a free 127.0.0.1 port (multicast scouting off), running while the block runs;
+    yields (LiveTwin, Bridge, the bridge's endpoint for ground stations)."""
+    from spherebench.live import LiveTwin
+
+    p_twin, p_bridge = free_loopback_ports(2)
+    twin_ep, bridge_ep = f"tcp/127.0.0.1:{p_twin}", f"tcp/127.0.0.1:{p_bridge}"
+    ts = open_session(ZenohOptions(listen=(twin_ep,)))
+    bs = open_session(ZenohOptions(listen=(bridge_ep,), connect=(twin_ep,)))
+    twin = LiveTwin(ts, rover, scenario, rate=rate)
+    bridge = Bridge(bs, rover, "twin")
+    try:
+        twin.start()
+        bridge.start()
+        yield twin, bridge, bridge_ep
+    finally:
+        bridge.stop()
+        twin.stop()
+        bs.close()
+        ts.close()
+    if twin.error is not None:
+        raise RuntimeError(f"the twin failed: {twin.error}")
 
 
 def run_demo(
@@ -39,25 +69,16 @@ def run_demo(
     with the twin at ``rate`` x real time; returns the ground station's summary with the files
     written."""
     from spherebench.gcs_cli import run_gcs
-    from spherebench.live import LiveTwin
     from spherebench.mission_plot import plot_mission
 
     out.mkdir(parents=True, exist_ok=True)
-    p_twin, p_bridge = free_loopback_ports(2)
-    twin_ep, bridge_ep = f"tcp/127.0.0.1:{p_twin}", f"tcp/127.0.0.1:{p_bridge}"
     scenario = load_scenario(SCENARIO)
-    ts = open_session(ZenohOptions(listen=(twin_ep,)))
-    bs = open_session(ZenohOptions(listen=(bridge_ep,), connect=(twin_ep,)))
-    twin = LiveTwin(ts, ROVER, scenario, rate=rate)
-    bridge = Bridge(bs, ROVER, "twin")
-    print(
-        f"demo: twin ({scenario.name}) on {twin_ep}, bridge on {bridge_ep}, ground station "
-        f"flying {script.name} ({viewer} viewer)",
-        file=sys.stderr,
-    )
-    try:
-        twin.start()
-        bridge.start()
+    with loopback_twin_and_bridge(ROVER, scenario, rate) as (_, _, bridge_ep):
+        print(
+            f"demo: twin ({scenario.name}) and bridge ({bridge_ep}) on loopback, ground "
+            f"station flying {script.name} ({viewer} viewer)",
+            file=sys.stderr,
+        )
         args = argparse.Namespace(
             rover=ROVER, script=str(script), keyboard=False, joystick=False, mapping=None,
             joystick_index=0, save=str(out / "demo.rrd"), viewer=viewer,
@@ -65,13 +86,6 @@ def run_demo(
             json=False, listen=None, connect=[bridge_ep], multicast_scouting=False,
         )  # fmt: skip
         summary = run_gcs(args)
-    finally:
-        bridge.stop()
-        twin.stop()
-        bs.close()
-        ts.close()
-    if twin.error is not None:
-        raise RuntimeError(f"the twin failed: {twin.error}")
     plot_mission(out / "demo.tlog", out / "demo.png", "spherebench demo: the ground station's view")
     summary["files"] = {k: str(out / f"demo.{k}") for k in ("tlog", "rrd", "json", "png")}
     (out / "demo.json").write_text(json.dumps(finite_json(summary), indent=2) + "\n")

@@ -10,13 +10,9 @@ import subprocess
 import sys
 import time
 
-from bridge.core import Bridge
-from bridge.session import free_loopback_ports as free_ports
 from groundstation.mission_log import MissionLog
 from sim.scenario import load_scenario
-from spherebench.live import LiveTwin
-
-from .zenoh_helpers import ep, peer
+from spherebench.demo import loopback_twin_and_bridge
 
 ROVER = "crash1"
 SCRIPT = """
@@ -31,38 +27,28 @@ def test_a_killed_ground_station_leaves_a_readable_log_missing_at_most_1s(tmp_pa
     script = tmp_path / "s.toml"
     script.write_text(SCRIPT)
     log_path = tmp_path / "m.tlog"
-    p_twin, p_bridge = free_ports(2)
-    ts = peer(listen=(ep(p_twin),))
-    bs = peer(listen=(ep(p_bridge),), connect=(ep(p_twin),))
-    twin = LiveTwin(ts, ROVER, load_scenario("demo"), rate=1.0)
-    twin.start()
-    bridge = Bridge(bs, ROVER, "twin")
-    bridge.start()
-    cmd = [
-        *(sys.executable, "-m", "spherebench", "gcs", "--rover", ROVER),
-        *("--connect", ep(p_bridge), "--script", str(script)),
-        *("--viewer", "none", "--log", str(log_path)),
-    ]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:  # wait until it drives
-            line = proc.stderr.readline()
-            if "rover armed" in line or not line:
-                break
-        assert "rover armed" in line, "the ground station never armed the rover"
-        time.sleep(2.5)
-        killed_unix = time.time()
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.stderr.close()
-        bridge.stop()
-        twin.stop()
-        bs.close()
-        ts.close()
+    with loopback_twin_and_bridge(ROVER, load_scenario("demo")) as (_, _, bridge_ep):
+        cmd = [
+            *(sys.executable, "-m", "spherebench", "gcs", "--rover", ROVER),
+            *("--connect", bridge_ep, "--script", str(script)),
+            *("--viewer", "none", "--log", str(log_path)),
+        ]
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:  # wait until it drives
+                line = proc.stderr.readline()
+                if "rover armed" in line or not line:
+                    break
+            assert "rover armed" in line, "the ground station never armed the rover"
+            time.sleep(2.5)
+            killed_unix = time.time()
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.stderr.close()
     log = MissionLog.open(log_path)
     assert not log.complete  # the sidecar says the mission did not end cleanly
     last_s = log.records[-1].t_us * 1e-6

@@ -15,15 +15,11 @@ import threading
 
 import pytest
 
-from bridge.core import Bridge
-from bridge.session import free_loopback_ports as free_ports
 from groundstation.mission_log import MissionLog
 from protocol.codec import MavCodec
 from sim.scenario import load_scenario
 from spherebench.cli import main
-from spherebench.live import LiveTwin
-
-from .zenoh_helpers import ep, peer
+from spherebench.demo import loopback_twin_and_bridge
 
 ROVER = "gcs1"
 SCRIPT = """
@@ -42,13 +38,10 @@ def mission(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("gcs")
     script = tmp / "mission.toml"
     script.write_text(SCRIPT)
-    p_twin, p_bridge = free_ports(2)
-    ts = peer(listen=(ep(p_twin),))
-    bs = peer(listen=(ep(p_bridge),), connect=(ep(p_twin),))
-    twin = LiveTwin(ts, ROVER, load_scenario("demo"), rate=1.0)
-    twin.start()
-    bridge = Bridge(bs, ROVER, "twin")
-    bridge.start()
+    out = tmp / "summary.json"
+    outside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # an outside GCS (QGC, MAVProxy)
+    outside.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    outside.bind(("127.0.0.1", 0))
     truth: list[tuple[float, float]] = []
     lock = threading.Lock()
 
@@ -57,14 +50,10 @@ def mission(tmp_path_factory):
         with lock:
             truth.append((d["x"], d["y"]))
 
-    sub = bs.declare_subscriber(f"spherebench/{ROVER}/twin/truth", keep_position)
-    out = tmp / "summary.json"
-    outside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # an outside GCS (QGC, MAVProxy)
-    outside.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-    outside.bind(("127.0.0.1", 0))
-    try:
+    with loopback_twin_and_bridge(ROVER, load_scenario("demo")) as (_, bridge, bridge_ep):
+        sub = bridge.session.declare_subscriber(f"spherebench/{ROVER}/twin/truth", keep_position)
         args = [
-            "gcs", "--rover", ROVER, "--connect", ep(p_bridge), "--script", str(script),
+            "gcs", "--rover", ROVER, "--connect", bridge_ep, "--script", str(script),
             "--viewer", "none", "--save", str(tmp / "m.rrd"), "--log", str(tmp / "m.tlog"),
             "--mavlink-out", f"udpout:127.0.0.1:{outside.getsockname()[1]}", "--json",
         ]  # fmt: skip
@@ -72,12 +61,7 @@ def mission(tmp_path_factory):
         with contextlib.redirect_stdout(buf):
             code = main(args)
         out.write_text(buf.getvalue())
-    finally:
         sub.undeclare()
-        bridge.stop()
-        twin.stop()
-        bs.close()
-        ts.close()
     assert code == 0
     outside.setblocking(False)
     datagrams = []
@@ -94,8 +78,9 @@ def mission(tmp_path_factory):
 def test_the_scripted_mission_arms_drives_and_disarms(mission):
     _, s, _ = mission
     texts = [e["text"] for e in s["events"]]
-    assert "arm accepted by the rover" in texts and "rover armed" in texts
-    assert texts.index("rover armed") < texts.index("rover disarmed")
+    assert "arm accepted by the rover" in texts and "disarm accepted by the rover" in texts
+    armed = texts.index("rover mode: armed")
+    assert "rover mode: disarmed" in texts[armed:]  # and disarmed after it
     assert s["mode"] == "disarmed"
     assert 0.6 < s["top_speed_mps"] < 1.0  # 0.8 m/s asked for
 
@@ -174,9 +159,10 @@ def test_bad_input_is_one_line_and_exit_2(argv, expected, capsys, tmp_path):
 def test_the_live_mission_resimulates_as_the_same_flight(mission, capsys):
     tmp, _, _ = mission
     capsys.readouterr()
-    assert main(["resim", str(tmp / "m.tlog"), "--json"]) == 0
+    code = main(["resim", str(tmp / "m.tlog"), "--json"])
     r = json.loads(capsys.readouterr().out)
-    assert r["ok"] is True and r["uplink_frames_fed"] > 100
+    departed = {k: v["rms"] for k, v in r["signals"].items() if v["ok"] is False}
+    assert code == 0 and r["ok"] is True and r["uplink_frames_fed"] > 100, (departed, r["modes"])
 
 
 def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsys):
