@@ -171,10 +171,11 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
     """The replay as ``spherebench replay --fast --save rrd --viewer none`` builds it, with
     the StationParts named in ``off`` switched off; wall s from opening the station to the
     closed .rrd, frames the station took."""
-    from groundstation.replay import replay_into
+    from groundstation.replay import open_replay, replay_into
     from spherebench.gcs_cli import close_station, open_station
 
     t0 = time.perf_counter()
+    open_replay(path).close()  # as cmd_replay: the log is checked before the view opens
     args = argparse.Namespace(viewer="none", save=str(rrd), mavlink_out=None)
     with contextlib.redirect_stderr(io.StringIO()):
         station = open_station(args, "replay", time.time(), with_session=True)
@@ -188,7 +189,7 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
         finally:
             close_station(station)
     wall = time.perf_counter() - t0
-    return _stage(name, wall, station.frames_down, status["length_s"])
+    return {**_stage(name, wall, station.frames_down, status["length_s"]), "off": list(off)}
 
 
 def time_command(path: Path, rrd: Path) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -252,6 +253,10 @@ def bench_replay(
                 stages.append(time_station(path, off, work / f"ablation{i}.rrd", name))
     for s in stages:
         s["share_of_replay"] = s["wall_s"] / full["wall_s"]
+    # what one part costs: the replay's time less the same replay without that part
+    costs = {
+        s["off"][0]: full["wall_s"] - s["wall_s"] for s in stages if len(s.get("off", ())) == 1
+    }
     length = summary["replay"]["length_s"]
     budget = length / TARGET_X
     return {
@@ -263,6 +268,7 @@ def bench_replay(
         },
         "replay": full,
         "baselines": stages,
+        "part_cost_s": costs,
         "outputs": {
             "frames_down": summary["frames"]["down"],
             "battery": summary["battery"],
@@ -307,6 +313,11 @@ def format_bench_replay(r: dict[str, Any]) -> list[str]:
                 f"  {s['name']:40s} {s['wall_s']:7.2f} s  {100 * s['share_of_replay']:5.1f} % "
                 f"of the replay  {s['x_realtime']:6.0f}x  {s['frames_per_s']:8.0f} frames/s"
             )
+    if r["part_cost_s"]:
+        lines.append(
+            "  cost of each part (replay less replay without it): "
+            + ", ".join(f"{k} {v:.2f} s" for k, v in r["part_cost_s"].items())
+        )
     o = r["outputs"]
     bat = o["battery"] or {}
     soc = bat.get("soc_pct")

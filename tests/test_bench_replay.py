@@ -77,6 +77,12 @@ def test_baselines_are_read_decode_and_the_station_without_each_part(bench):
     names = [s["name"] for s in report["baselines"]]
     assert names[:2] == ["read + index the log", "endpoint + MAVLink decode, no station"]
     assert names[2:] == [name for name, _ in ABLATIONS]
+    # one part's cost is the full replay's wall time less the run without that part
+    full = report["replay"]["wall_s"]
+    single = {s["off"][0]: s["wall_s"] for s in report["baselines"] if len(s.get("off", [])) == 1}
+    assert set(single) == {"view", "pendulum", "battery"}
+    for part, wall in single.items():
+        assert report["part_cost_s"][part] == pytest.approx(full - wall)
 
 
 def test_battery_estimate_counts_the_charge_the_log_reports(bench):
