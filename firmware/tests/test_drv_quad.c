@@ -166,7 +166,10 @@ static void test_error_counter_saturates_instead_of_wrapping(void **state) {
     (void)state;
     quad_state q;
     quad_init(&q, 0, 0);
-    for (uint32_t k = 0; k < 70000u; ++k) quad_step(&q, (uint8_t)((k + 1u) & 1u), (uint8_t)((k + 1u) & 1u));
+    for (uint32_t k = 0; k < 70000u; ++k) {
+        const uint8_t level = (uint8_t)((k + 1u) & 1u); /* both lines toggle together */
+        quad_step(&q, level, level);
+    }
     assert_int_equal(q.errors, 0xFFFF);
     assert_int_equal(quad_count(&q), 0);
 }
