@@ -329,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench import mission_cli
 
     mission_cli.add_parsers(sub)
+    from spherebench import hil_cli
+
+    hil_cli.add_parsers(sub)
     return p
 
 
