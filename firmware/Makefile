@@ -113,6 +113,24 @@ avr-bench: build/avr/rover_core_bench.elf
 	@$(PYTHON) avr/run_bench.py $< --mcu $(AVR_MCU) --f-cpu $(AVR_F_CPU) \
 		--su-dir build/avr/bench --json-out build/avr/bench.json
 
+# The drivers wired into a flight loop (avr/drivers/drv_example.c, the reference for main.c's
+# integration): its own program so its size and stack are reported; `make avr` builds it too.
+AVR_DRVEX_OBJ := $(patsubst %.c,build/avr/drvex/%.o,$(notdir $(filter-out avr/main.c,$(AVR_SRC))))
+
+build/avr/drvex/%.o: %.c $(AVR_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -DDRV_EXAMPLE_MAIN -fstack-usage -c $< -o $@
+
+build/avr/drivers_example.elf: $(AVR_DRVEX_OBJ)
+	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
+
+avr-drivers: build/avr/drivers_example.elf
+	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
+		--su-dir build/avr/drvex
+
+avr: avr-drivers
+.PHONY: avr-drivers
+
 clean:
 	rm -rf build
 

@@ -38,7 +38,8 @@ extern const int8_t quad_transition[16];
 /* One sample of the lines (a, b: 0 or non-zero): count +1, -1, 0 (no change on this
  * channel pair), or an error (both changed). Returns the count change (-1, 0, +1), or
  * QUAD_ERROR. Inline, a table look-up: fit for the pin-change interrupt handler. */
-static inline int8_t quad_step(quad_state *q, uint8_t a, uint8_t b) {
+static inline __attribute__((always_inline)) int8_t quad_step(quad_state *q, uint8_t a,
+                                                             uint8_t b) {
     const uint8_t ab = (uint8_t)((a ? 2u : 0u) | (b ? 1u : 0u));
     const int8_t d = quad_transition[(uint8_t)(q->ab << 2) | ab];
     q->ab = ab;
