@@ -104,6 +104,13 @@ def format_summary(s: dict) -> list[str]:
         f"{s['resyncs']} resyncs",
         "  board modes: " + ", ".join(f"{e['t']:.2f} s {e['mode']}" for e in s["modes"]),
     ]
+    if s["plant_lost"]:
+        lines.append(
+            "  board flagged the plant: "
+            + ", ".join(
+                f"{e['t']:.2f} s {'lost' if e['lost'] else 'back'}" for e in s["plant_lost"]
+            )
+        )
     if "rise_time_s" in m:
         f = lambda v, u: "n/a" if v is None else f"{v:.3g}{u}"  # noqa: E731
         lines.append(

@@ -322,3 +322,14 @@ def test_late_and_lost_frames_are_counted_and_the_board_fails_safe():
     assert b["mode"] == 1
     after = tr["t"] > 3.7
     assert np.all(tr["motor1_setpoint_a"][after] == 0.0)
+
+
+def test_lateral_step_over_can_meets_the_targets_within_10_percent():
+    s = _fly("lateral_step_10deg", 6.0)
+    lat = s["metrics"]["lateral_step"]
+    assert lat["settling_time_s"] <= 3.0 * 1.1
+    assert lat["overshoot_pct"] <= 5.0 * 1.1
+    assert lat["roll_rate_rms_deg_s"] <= 0.5 * 1.1
+    assert s["board"]["ticks_missed"] == s["board"]["plant_lost_events"] == 0
+    tail = s["trace"]["t"] > 5.0
+    assert np.abs(s["trace"]["speed"][tail]).max() < 0.02  # a lateral step alone does not drive
