@@ -91,9 +91,10 @@ typedef struct {
     const spi_bus *bus;
     uint8_t status;      /* STATUS as the last command clocked it out */
     uint8_t pad[3];
-    uint32_t sent;       /* TX_DS: payloads acknowledged */
-    uint32_t lost;       /* MAX_RT: transmissions given up (TX FIFO flushed) */
-    uint32_t retries;    /* retransmissions (OBSERVE_TX ARC_CNT, of the last packet per poll) */
+    /* per poll, not per packet (DRIVERS.md): link-quality indications, not exact tallies */
+    uint32_t sent;       /* polls that found TX_DS: payloads acknowledged */
+    uint32_t lost;       /* polls that found MAX_RT: transmissions given up, TX FIFO flushed */
+    uint32_t retries;    /* OBSERVE_TX ARC_CNT as each of those polls found it */
     uint32_t received;   /* ACK payloads read */
     uint32_t rx_dropped; /* RX payloads with an impossible width, flushed */
 } nrf24;
