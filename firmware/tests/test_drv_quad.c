@@ -89,6 +89,26 @@ static void test_steady_speeds_below_one_count_per_sample_are_exact(void **state
     }
 }
 
+/* The twin's encoder model (sim/sensors.py, EncoderModel.counts) reports
+ * floor(angle / 2 pi * 2000) for a shaft that starts at 0 rad: the decoder, sampling the lines
+ * of a swinging and drifting shaft often enough, hands the core the same number at every
+ * control tick. */
+static void test_counts_equal_the_twins_encoder_model_at_every_tick(void **state) {
+    (void)state;
+    const double cpt = 2000.0, dt = 2e-6; /* sample period: < 1 count at the top speed */
+    quad_state q;
+    quad_init(&q, line_a(0), line_b(0));
+    for (int k = 1; k <= 500000; ++k) {
+        const double t = k * dt;
+        /* motor angle, rad: a 3 Hz swing of 2 turns on a 40 rad/s drift (peak 277 rad/s) */
+        const double angle = 4.0 * TEST_PI * sin(2.0 * TEST_PI * 3.0 * t) + 40.0 * t;
+        const int64_t twin = (int64_t)floor(angle / (2.0 * TEST_PI) * cpt);
+        sample(&q, twin);
+        if (k % 5000 == 0) assert_int_equal(quad_count(&q), (int32_t)twin); /* 10 ms tick */
+    }
+    assert_int_equal(q.errors, 0);
+}
+
 /* Between one and two counts per sample the interrupt sees two edges at once now and then:
  * each such sample is one error, and the count falls behind by exactly two counts for each. */
 static void test_too_fast_for_the_samples_missed_edges_counted_as_errors(void **state) {
@@ -180,6 +200,7 @@ int main(void) {
         cmocka_unit_test(test_each_single_edge_moves_the_count_by_one_with_its_sign),
         cmocka_unit_test(test_random_walk_with_reversals_tracks_the_true_position_exactly),
         cmocka_unit_test(test_steady_speeds_below_one_count_per_sample_are_exact),
+        cmocka_unit_test(test_counts_equal_the_twins_encoder_model_at_every_tick),
         cmocka_unit_test(test_too_fast_for_the_samples_missed_edges_counted_as_errors),
         cmocka_unit_test(test_random_dropped_samples_each_double_step_is_one_error),
         cmocka_unit_test(test_three_counts_between_samples_alias_to_one_back_undetected),
