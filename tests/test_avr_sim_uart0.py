@@ -145,6 +145,26 @@ def test_the_avr_firmware_on_the_pty_answers_with_its_heartbeat_through_the_brid
     assert sim.info["tick_stats"], "the harness found no rc_loop_stats in the ELF"
 
 
+def test_the_firmware_reads_the_simulated_board_through_its_own_drivers(field):
+    """simavr_pty's board: two still MPU-6050s on the TWI bus (the firmware's drv_mpu6050 over
+    drv_twi_avr), 3.509 V on ADC0 and 2.553 V on ADC1 (drv_adc_avr), encoders that never
+    move (drv_quad_avr)."""
+    _, _, gcs, _ = field
+    pend = wait_for(lambda: _rover_msgs(gcs, "SB_IMU_PENDULUM"), WAIT_S)
+    diff = wait_for(lambda: _rover_msgs(gcs, "SB_IMU_DIFFERENTIAL"), WAIT_S)
+    assert pend and diff
+    raw = ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro")
+    assert tuple(getattr(pend[-1], k) for k in raw) == (95, -40, 8150, -21, 14, 6)
+    assert tuple(getattr(diff[-1], k) for k in raw) == (-60, 25, 8230, 12, -33, 9)
+    motors = wait_for(lambda: _rover_msgs(gcs, "SB_MOTORS"), WAIT_S)
+    lsb_mv = 5000.0 / 1024 * 8  # one ADC code at the pack, through the 1:8 divider
+    assert abs(motors[-1].pack_voltage - 8 * 3509) <= 2 * lsb_mv
+    # ACS712-30A: 66 mV/A about 2.5 V
+    assert abs(motors[-1].pack_current / 100 - (2.553 - 2.5) / 0.066) <= 2 * 5.0 / 1024 / 0.066
+    enc = wait_for(lambda: _rover_msgs(gcs, "SB_ENCODERS"), WAIT_S)
+    assert (enc[-1].motor1, enc[-1].motor2) == (0, 0)
+
+
 def test_arming_is_acknowledged_after_calibration_and_the_heartbeat_then_says_armed(field):
     _, _, gcs, op = field
     i = _arm(gcs, op)
@@ -227,9 +247,11 @@ def test_the_tick_cost_is_counted_in_cycles_against_the_period_by_the_firmware(f
     assert st is not None, "no armed ticks in the firmware's own statistics"
     cost = run_sim.tick_cost(st)
     assert cost["period_cycles"] == 160_000  # 10 ms at 16 MHz
-    # Timer1 (the firmware's clock) against simavr's cycle count: one tick per 10 ms of AVR
-    # time since boot, less the boot itself (under a tick) and the tick in progress
-    assert st["sim_s"] * 100 - 2 <= cost["ticks"] <= st["sim_s"] * 100
+    # the tick timer (Timer4) against simavr's cycle count: one tick per 10 ms of AVR time
+    later = sim.wait(lambda s: s["sim_s"] >= st["sim_s"] + 1.0 and bool(s.get("by_mode")), WAIT_S)
+    assert later is not None
+    ticks = run_sim.tick_cost(later)["ticks"] - cost["ticks"]
+    assert abs(ticks - 100 * (later["sim_s"] - st["sim_s"])) <= 1.0
     armed = cost["by_mode"]["armed"]["cycles"]
     assert 0 < armed["min"] <= armed["mean"] <= armed["max"] < cost["period_cycles"]
     assert cost["overruns"] == 0

@@ -1,11 +1,13 @@
 /* Arduino Mega (ATmega2560, 16 MHz) harness for rover_core and its MAVLink side, rover_link.
  *
- * Default build (build/avr/rover_core.elf): the flight main loop with stand-in sensor drivers.
- * Every 10 ms (params.tick_s) it fills an rc_inputs with fixed plausible raw samples (the I2C
- * IMU, encoder and ADC drivers come later), hands the bytes the radio received to rc_link_rx,
- * runs rc_tick, writes the two current setpoints to the ESCON set-value PWMs (Timer3, OC3A
- * pin 5 and OC3B pin 2, 10 %..90 % duty = -limit..+limit) and their enable lines (PA0, PA1;
- * pins 22, 23), and lets rc_link_tx put the telemetry that is due into the transmit ring.
+ * Default build (build/avr/rover_core.elf, .hex): the flight main loop on the drivers of
+ * avr/drivers (pins and registers in avr/DRIVERS.md). Boot: ESCONs first (enables low), radio
+ * UART, TWI, encoders, ADC, the 10 ms tick (Timer4), interrupts on, 100 ms for the IMUs'
+ * power-on, then both MPU-6050s (an IMU that fails its init keeps the motors disabled for
+ * good). Each tick: the sample time from the tick count, both IMU bursts, both encoder counts,
+ * the ADC set started a tick earlier, the bytes the radio received to rc_link_rx, rc_tick, the
+ * ESCON set values and enables, the telemetry due into the transmit ring. The NRF24L01 driver
+ * (drv_nrf24) is not wired in yet: the radio is a UART carrying MAVLink v2 bytes.
  *
  * The radio port is UART1 (Serial1: TX1 pin 18, RX1 pin 19), 115200 baud 8N1, MAVLink v2 bytes
  * both ways: received bytes go into a ring from the RX interrupt, transmitted bytes leave a ring
@@ -45,6 +47,18 @@
 
 #include "rover_core.h"
 #include "rover_link.h"
+
+#ifndef RC_AVR_BENCH
+#include <util/delay.h>
+
+#include "drivers/drv_adc_avr.h"
+#include "drivers/drv_escon_avr.h"
+#include "drivers/drv_mpu6050.h"
+#include "drivers/drv_quad_avr.h"
+#include "drivers/drv_tick.h"
+#include "drivers/drv_tick_avr.h"
+#include "drivers/drv_twi_avr.h"
+#endif
 
 #if F_CPU != 16000000UL
 #error "the time base assumes a 16 MHz clock (Arduino Mega)"
@@ -235,79 +249,49 @@ static void radio_poll_tx(void) {
     }
 }
 
-/* Microseconds since boot, wrapping at 2^32 like rc_inputs.t_us (16 cycles per us). */
-static uint32_t micros(void) {
-    uint32_t ovf;
-    const uint32_t c = cycles_now(&ovf);
-    return (ovf << 12) + ((uint16_t)c >> 4);
-}
+/* ---- flight main loop with the drivers (avr/drivers, avr/DRIVERS.md) ------------------------ */
 
-/* ---- flight main loop with stand-in sensor drivers --------------------------------------- */
+#define IMU_PEND MPU6050_ADDR_AD0_LOW  /* 0x68 */
+#define IMU_DIFF MPU6050_ADDR_AD0_HIGH /* 0x69 */
 
-#define PWM_TOP 1023u
+static i2c_bus i2c;
+static tick_account book;
+static uint16_t imu_errors; /* failed bursts: the last good sample stays in `in` */
 
-static void escon_init(void) {
-    DDRE |= _BV(PE3) | _BV(PE4);             /* OC3A, OC3B */
-    DDRA |= _BV(PA0) | _BV(PA1);             /* ESCON enable lines, low = disabled */
-    PORTA &= (uint8_t)~(_BV(PA0) | _BV(PA1));
-    ICR3 = PWM_TOP; /* fast PWM, TOP = ICR3, clk/8: 1.95 kHz, inside the ESCON's PWM input range */
-    TCCR3A = _BV(COM3A1) | _BV(COM3B1) | _BV(WGM31);
-    TCCR3B = _BV(WGM33) | _BV(WGM32) | _BV(CS31);
-    OCR3A = OCR3B = PWM_TOP / 2u;
-}
-
-/* ESCON set value: 10 % duty = -limit, 50 % = 0 A, 90 % = +limit. */
-static uint16_t escon_duty(float amps, float limit) {
-    float x = amps / limit;
-    x = x < -1.0f ? -1.0f : (x > 1.0f ? 1.0f : x);
-    return (uint16_t)((0.5f + 0.4f * x) * (float)PWM_TOP + 0.5f);
-}
-
-/* The drives' full scale: the boot table's current limit, which the ESCONs are configured to.
- * A PARAM_SET of CURR_LIM_A over the radio changes the core's clamp, not this scale. */
-static float escon_full_scale_a;
-
-static void escon_write(const rc_outputs *o) {
-    const uint8_t enable = o->mode == RC_MODE_ARMED || o->mode == RC_MODE_FAILSAFE;
-    OCR3A = escon_duty(o->current_a[0], escon_full_scale_a);
-    OCR3B = escon_duty(o->current_a[1], escon_full_scale_a);
-    if (enable) {
-        PORTA |= _BV(PA0) | _BV(PA1);
+/* Both IMU bursts (~0.4 ms each at 400 kHz), both encoder counts, the ADC codes of the set
+ * started a tick earlier (and the next set started). */
+static void sensors_read(rc_inputs *s, uint32_t t_us) {
+    mpu6050_sample m;
+    if (mpu6050_read(&i2c, IMU_PEND, &m) == DRV_OK) {
+        memcpy(s->gyro_pend, m.gyro, sizeof m.gyro);
+        memcpy(s->accel_pend, m.accel, sizeof m.accel);
     } else {
-        PORTA &= (uint8_t)~(_BV(PA0) | _BV(PA1));
+        ++imu_errors;
     }
-}
-
-/* Stand-in for the sensor drivers: a rover at rest, level, on a charged pack. */
-static void sensors_read(rc_inputs *s, uint32_t t_us, uint8_t adc_fresh) {
-    static const rc_inputs rest = {
-        0u,
-        {-21, 14, 6},      /* pendulum gyro: a few LSB of offset */
-        {95, -40, 8150},   /* pendulum accel: +1 g on z, small zero error */
-        {12, -33, 9},      /* box gyro */
-        {-60, 25, 8230},   /* box accel */
-        {120000L, 118500L},/* encoders */
-        718u,              /* pack voltage code: 28 V through 1:8 */
-        522u,              /* pack current code: ~0.8 A */
-        0u,
-        {0u, 0u, 0u},
-    };
-    *s = rest;
+    if (mpu6050_read(&i2c, IMU_DIFF, &m) == DRV_OK) {
+        memcpy(s->gyro_diff, m.gyro, sizeof m.gyro);
+        memcpy(s->accel_diff, m.accel, sizeof m.accel);
+    } else {
+        ++imu_errors;
+    }
+    quad_avr_read(s->encoder);
+    s->adc_fresh = adc_avr_take(&s->adc_pack_v, &s->adc_pack_i);
+    adc_avr_start();
     s->t_us = t_us;
-    s->adc_fresh = adc_fresh;
 }
 
 /* The core from the default table, which lives on this function's stack only (the core keeps
- * its own copy; noinline: not in main's frame for the life of the loop). Returns the loop's
- * period, us: the boot table's, a PARAM_SET of TICK_S does not change it. */
-static __attribute__((noinline)) uint32_t core_boot(void) {
+ * its own copy; noinline: not in main's frame for the life of the loop). The ESCONs are set up
+ * first, enables low; their full scale is the boot table's current limit (a PARAM_SET of
+ * CURR_LIM_A changes the core's clamp, not this scale). Halts, motors disabled and radio
+ * silent, on an unusable table or one whose tick is not the tick timer's period. */
+static __attribute__((noinline)) void core_boot(void) {
     rc_params p;
     rc_params_default(&p);
-    if (rc_init(&core, &p) != 0) {
-        for (;;) {} /* unusable parameter table: motors stay disabled, radio silent */
+    escon_avr_init(p.current_limit_a);
+    if (rc_init(&core, &p) != 0 || (uint32_t)(p.tick_s * 1e6f + 0.5f) != TICK_AVR_PERIOD_US) {
+        for (;;) {}
     }
-    escon_full_scale_a = p.current_limit_a;
-    return (uint32_t)(p.tick_s * 1e6f + 0.5f);
 }
 
 /* ---- what the ticks cost ------------------------------------------------------------------- */
@@ -348,31 +332,40 @@ static void loop_stats_add(uint8_t mode, uint32_t cycles, uint8_t overran) {
 
 int main(void) {
     DDRB |= _BV(PB7); /* pin 13 LED: toggles every tick */
-    escon_init();
-    const uint32_t tick_us = core_boot();
+    core_boot();
     rc_link_init(&radio, ROVER_SYSTEM_ID, ROVER_COMPONENT_ID);
     radio_init();
-    rc_loop_stats.period_cycles = tick_us * (F_CPU / 1000000UL);
+    twi_avr_init(&i2c);
+    quad_avr_init();
+    adc_avr_init();
+    tick_avr_init();
+    rc_loop_stats.period_cycles = TICK_AVR_PERIOD_US * (F_CPU / 1000000UL);
     rc_loop_stats.version = 1u;
     timebase_init();
     sei();
+    _delay_ms(100); /* MPU-6050 start-up */
+    /* an IMU that fails its init keeps the motors disabled for good (the core would fly on
+     * zeros); the radio still reports the rover */
+    const uint8_t imu_ok =
+        mpu6050_init(&i2c, IMU_PEND) == DRV_OK && mpu6050_init(&i2c, IMU_DIFF) == DRV_OK;
 
-    uint32_t next_us = micros();
-    for (uint32_t n = 0;; ++n) {
-        while ((int32_t)(micros() - next_us) < 0) radio_poll_tx();
+    tick_account_init(&book, tick_avr_counter());
+    adc_avr_start();
+    for (;;) {
+        while (!tick_due(&book, tick_avr_counter())) radio_poll_tx();
         const uint32_t start = cycles_now(0);
         const uint8_t mode = core.mode;
-        const uint32_t t_us = next_us;
-        next_us += tick_us;
+        tick_account_begin(&book, tick_avr_counter());
+        const uint32_t t_us = tick_time_us(&book, TICK_AVR_PERIOD_US);
 
-        sensors_read(&in, t_us, (uint8_t)(n % 2u == 0u)); /* ADC at 50 Hz */
+        sensors_read(&in, t_us);
         radio_rx(t_us);
         rc_tick(&core, &in, &out);
-        escon_write(&out);
+        escon_avr_write(out.current_a, imu_ok ? out.mode : (uint8_t)RC_MODE_DISARMED);
         radio_tx(t_us);
         radio_poll_tx();
         PINB = _BV(PB7);
-        loop_stats_add(mode, cycles_now(0) - start, (uint8_t)((int32_t)(micros() - next_us) >= 0));
+        loop_stats_add(mode, cycles_now(0) - start, tick_account_end(&book, tick_avr_counter()));
     }
 }
 

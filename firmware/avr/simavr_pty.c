@@ -11,6 +11,13 @@
  * is never overrun in the simulator (the firmware's own ring can still overflow, as on the
  * board, and counts it).
  *
+ * The board around the AVR, as the rover at rest, level, on a charged pack: two MPU-6050s on
+ * the TWI bus (0x68 pendulum, 0x69 differential box: WHO_AM_I, configuration writes, 14-byte
+ * bursts of a still IMU), 3.509 V on ADC0 (a 28.07 V pack through 1:8) and 2.553 V on ADC1
+ * (ACS712-30A at 0.8 A), AVcc 5 V; encoder pins that never change. Two simavr 1.6 TWI bugs are
+ * corrected here as the chip behaves (datasheet 2549Q section 24): SLA+W is reported as a data
+ * byte (0x28/0x30 for 0x18/0x20) and writing TWINT does not clear it without the TWI interrupt.
+ *
  * Pacing: every 1 ms of AVR time the harness compares the AVR's cycle count with the wall clock
  * and sleeps until they agree (SPEED x real time; -s 0: as fast as it goes). When the host cannot
  * keep up it never bursts to catch up (the firmware's failsafe timer would see the ground
@@ -40,6 +47,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <avr_adc.h>
+#include <avr_twi.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_elf.h>
@@ -51,6 +60,42 @@
 #define MAX_SLIP_S 0.05
 #define N_MODES 4
 static const char *const MODE_NAMES[N_MODES] = {"calibrating", "disarmed", "armed", "failsafe"};
+
+/* ---- the board around the AVR: a rover at rest, level, on a charged pack -------------------- */
+
+#define MPU_WHO_AM_I 0x75u
+#define MPU_PWR_MGMT_1 0x6Bu
+#define MPU_ACCEL_XOUT_H 0x3Bu
+#define MPU_RESET 0x80u
+#define PACK_V_MV 3509u /* ADC0: a 28.07 V pack through the 1:8 divider */
+#define PACK_I_MV 2553u /* ADC1: ACS712-30A at 0.8 A (2.5 V + 66 mV/A) */
+
+/* Two MPU-6050s on the TWI bus (AD0 low 0x68: pendulum, high 0x69: differential box): a
+ * register file with WHO_AM_I, auto-incrementing reads and writes from the register pointer a
+ * write sets, a reset bit that restores it; the 14 data registers hold a still, level IMU
+ * (+1 g on z at 8192 LSB/g, a few LSB of offset, 36.53 C). */
+typedef struct {
+    uint8_t addr7;
+    uint8_t reg[128];
+    uint8_t ptr;
+    uint8_t wrote_ptr; /* the first byte of a write is the register pointer */
+} mpu6050_part;
+
+static const int16_t MPU_REST[2][7] = {
+    {95, -40, 8150, 0, -21, 14, 6},  /* accel x y z, temp, gyro x y z */
+    {-60, 25, 8230, 0, 12, -33, 9},
+};
+
+static void mpu_reset(mpu6050_part *m, int which) {
+    memset(m->reg, 0, sizeof m->reg);
+    m->reg[MPU_WHO_AM_I] = 0x68u;
+    m->reg[MPU_PWR_MGMT_1] = 0x40u; /* SLEEP after power-up */
+    for (int k = 0; k < 7; ++k) {
+        const uint16_t v = (uint16_t)MPU_REST[which][k];
+        m->reg[MPU_ACCEL_XOUT_H + 2 * k] = (uint8_t)(v >> 8);
+        m->reg[MPU_ACCEL_XOUT_H + 2 * k + 1] = (uint8_t)v;
+    }
+}
 
 /* rc_loop_stats in avr/main.c, version 1: byte offsets (avr-gcc packs, little endian) */
 enum {
@@ -76,6 +121,11 @@ static struct {
     int flow_on; /* the UART FIFO takes bytes (not XOFF) */
     uint64_t rx_bytes, tx_bytes, rx_dropped, tx_dropped;
     uint32_t stats_addr; /* index of rc_loop_stats in avr->data, 0 = not found */
+    mpu6050_part mpu[2];
+    mpu6050_part *selected; /* the IMU addressed since the last START, or NULL */
+    avr_irq_t *twi_in;
+    uint64_t twi_msgs;
+    int sla_w_sent; /* a START with a write address went out: its status is due */
 } h;
 
 static void on_signal(int sig) {
@@ -122,6 +172,82 @@ static void pump_in(void) {
         h.rx_bytes++;
         avr_raise_irq(h.uart_in, c);
     }
+}
+
+#define TWSR_ADDR 0xB9u
+#define TWCR_ADDR 0xBCu
+
+/* The TWI master's bus conditions (simavr's avr_twi: a START carries the address byte; a
+ * slave answers at once with an ACK, or with the byte a READ asks for). */
+static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq;
+    (void)param;
+    avr_twi_msg_irq_t v;
+    v.u.v = value;
+    h.twi_msgs++;
+    /* simavr 1.6 leaves TWINT set when polled firmware writes it to start the next step
+     * (only an enabled TWI interrupt clears it); the master sends a bus message exactly then */
+    if (v.u.twi.msg & (TWI_COND_START | TWI_COND_WRITE | TWI_COND_READ)) {
+        h.avr->data[TWCR_ADDR] &= (uint8_t)~0x80u;
+    }
+    if (v.u.twi.msg & TWI_COND_STOP) h.selected = NULL;
+    if (v.u.twi.msg & TWI_COND_START) {
+        h.sla_w_sent = !(v.u.twi.addr & 1u);
+        h.selected = NULL;
+        for (int i = 0; i < 2; ++i) {
+            if (h.mpu[i].addr7 == (v.u.twi.addr >> 1)) h.selected = &h.mpu[i];
+        }
+        if (h.selected) {
+            h.selected->wrote_ptr = 0;
+            avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_ACK, v.u.twi.addr, 1));
+        }
+    }
+    mpu6050_part *m = h.selected;
+    if (!m) return;
+    if (v.u.twi.msg & TWI_COND_WRITE) {
+        avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_ACK, v.u.twi.addr, 1));
+        if (!m->wrote_ptr) {
+            m->ptr = v.u.twi.data & 0x7Fu;
+            m->wrote_ptr = 1;
+        } else {
+            if (m->ptr == MPU_PWR_MGMT_1 && (v.u.twi.data & MPU_RESET)) {
+                mpu_reset(m, m == &h.mpu[0] ? 0 : 1);
+            } else if (m->ptr != MPU_WHO_AM_I && (m->ptr < MPU_ACCEL_XOUT_H || m->ptr >= 0x49u)) {
+                m->reg[m->ptr] = v.u.twi.data; /* the data registers are the sensor's own */
+            }
+            m->ptr = (uint8_t)((m->ptr + 1u) & 0x7Fu);
+        }
+    }
+    if (v.u.twi.msg & TWI_COND_READ) {
+        avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_READ, v.u.twi.addr, m->reg[m->ptr]));
+        m->ptr = (uint8_t)((m->ptr + 1u) & 0x7Fu);
+    }
+}
+
+/* simavr 1.6 reports SLA+W as a data byte (0x28/0x30 instead of 0x18/0x20, fixed upstream
+ * later): put the datasheet's status into TWSR before the firmware sees it. */
+static void twi_status_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq;
+    (void)param;
+    if (h.sla_w_sent && (value == 0x28u || value == 0x30u)) {
+        const uint8_t fixed = value == 0x28u ? 0x18u : 0x20u;
+        h.avr->data[TWSR_ADDR] = (uint8_t)((h.avr->data[TWSR_ADDR] & 0x07u) | fixed);
+    }
+    h.sla_w_sent = 0;
+}
+
+static void board_attach(void) {
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_STATUS),
+                            twi_status_hook, NULL);
+    h.mpu[0].addr7 = 0x68u;
+    h.mpu[1].addr7 = 0x69u;
+    mpu_reset(&h.mpu[0], 0);
+    mpu_reset(&h.mpu[1], 1);
+    h.twi_in = avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
+                            twi_hook, NULL);
+    avr_raise_irq(avr_io_getirq(h.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0), PACK_V_MV);
+    avr_raise_irq(avr_io_getirq(h.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1), PACK_I_MV);
 }
 
 /* ---- the pty -------------------------------------------------------------------------------- */
@@ -179,14 +305,19 @@ static uint64_t ram_le(uint32_t at, int bytes) {
 
 static void print_stats(FILE *out, double sim_s, double wall_s, uint64_t slips, double slip_s,
                         const char *reason) {
+    /* caught mid-update (seq odd, ~100 cycles in 160 000): let the loop finish it */
+    for (int i = 0; h.stats_addr && (ram_le(LS_SEQ, 4) & 1u) && i < 100000; ++i) {
+        const int state = avr_run(h.avr);
+        if (state == cpu_Done || state == cpu_Crashed || state == cpu_Stopped) break;
+    }
     fprintf(out,
             "TICKSTATS {\"sim_s\": %.6f, \"wall_s\": %.6f, \"realtime_factor\": %.4f, "
             "\"slips\": %llu, \"slip_s\": %.6f, \"uart\": {\"rx_bytes\": %llu, \"rx_dropped\": %llu, "
-            "\"tx_bytes\": %llu, \"tx_dropped\": %llu}",
+            "\"tx_bytes\": %llu, \"tx_dropped\": %llu}, \"twi_messages\": %llu",
             sim_s, wall_s, wall_s > 0.0 ? sim_s / wall_s : 0.0, (unsigned long long)slips, slip_s,
             (unsigned long long)h.rx_bytes, (unsigned long long)h.rx_dropped,
-            (unsigned long long)h.tx_bytes, (unsigned long long)h.tx_dropped);
-    /* the AVR is between instructions here: the firmware's seq is odd only mid-update */
+            (unsigned long long)h.tx_bytes, (unsigned long long)h.tx_dropped,
+            (unsigned long long)h.twi_msgs);
     if (h.stats_addr && ram_le(LS_VERSION, 4) == 1u && (ram_le(LS_SEQ, 4) & 1u) == 0u) {
         fprintf(out, ", \"period_cycles\": %llu, \"overruns\": %llu, \"by_mode\": {",
                 (unsigned long long)ram_le(LS_PERIOD, 4), (unsigned long long)ram_le(LS_OVERRUNS, 4));
@@ -298,9 +429,11 @@ int main(int argc, char **argv) {
     avr_init(h.avr);
     h.avr->log = LOG_ERROR;
     fw.frequency = (uint32_t)freq;
+    fw.vcc = fw.avcc = fw.aref = 5000; /* mV: the Mega's 5 V rail, AVcc the ADC's reference */
     avr_load_firmware(h.avr, &fw);
     h.avr->frequency = (uint32_t)freq;
     h.stats_addr = find_stats(&fw);
+    board_attach();
 
     uint32_t flags = 0;
     avr_ioctl(h.avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
