@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -205,6 +206,10 @@ def test_telemetry_streams_at_its_documented_rates_in_rover_time(field):
         lambda: any(m.time_boot_ms > t_to + 200 for m in _rover_msgs(gcs, "SB_ENCODERS", n0)),
         WAIT_S,
     )
+    with gcs.lock:
+        seqs = [m.get_seq() for _, m in gcs.rx[n0:] if m.get_srcSystem() == 1]
+    lost = sum((b - a - 1) % 256 for a, b in pairwise(seqs))
+    assert lost == 0, f"{lost} rover frames lost on the way (MAVLink sequence gaps)"
     for name, rate in timed.items():
         ts = [m.time_boot_ms for m in _rover_msgs(gcs, name, n0)]
         n = sum(t_from <= t < t_to for t in ts)

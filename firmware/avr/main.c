@@ -1,19 +1,23 @@
 /* Arduino Mega (ATmega2560, 16 MHz) harness for rover_core and its MAVLink side, rover_link.
  *
  * Default build (build/avr/rover_core.elf, .hex): the flight main loop on the drivers of
- * avr/drivers (pins and registers in avr/DRIVERS.md). Boot: ESCONs first (enables low), radio
- * UART, TWI, encoders, ADC, the 10 ms tick (Timer4), interrupts on, 100 ms for the IMUs'
- * power-on, then both MPU-6050s (an IMU that fails its init keeps the motors disabled for
- * good). Each tick: the sample time from the tick count, both IMU bursts, both encoder counts,
- * the ADC set started a tick earlier, the bytes the radio received to rc_link_rx, rc_tick, the
- * ESCON set values and enables, the telemetry due into the transmit ring. The NRF24L01 driver
- * (drv_nrf24) is not wired in yet: the radio is a UART carrying MAVLink v2 bytes.
+ * avr/drivers (pins and registers in avr/DRIVERS.md). Boot: ESCONs first (enables low), radio,
+ * TWI, encoders, ADC, the 10 ms tick (Timer4), interrupts on, 100 ms for the IMUs' and the
+ * radio's power-on, then both MPU-6050s (an IMU that fails its init keeps the motors disabled
+ * for good) and the radio. Each tick: the sample time from the tick count, both IMU bursts,
+ * both encoder counts, the ADC set started a tick earlier, the bytes the radio received to
+ * rc_link_rx, rc_tick, the ESCON set values and enables, the telemetry due into the transmit
+ * ring.
  *
- * The radio port is UART1 (Serial1: TX1 pin 18, RX1 pin 19), 115200 baud 8N1, MAVLink v2 bytes
- * both ways: received bytes go into a ring from the RX interrupt, transmitted bytes leave a ring
- * polled by the main loop while it waits for the next tick. Until the NRF24 radio and its
- * gateway exist (a later issue), a USB-serial adapter or a ground station's serial link stands
- * in on those pins; the NRF24 driver will replace the UART behind the same two rings.
+ * The radio port is two byte rings, MAVLink v2 both ways: received bytes go into one, which the
+ * next tick hands to rc_link_rx; rc_link_tx's frames go into the other, which the main loop
+ * empties while it waits for the next tick. Behind them, by build option:
+ *   default          the NRF24L01+ (drv_nrf24 over SPI) as PTX towards the USB radio gateway
+ *                    (bridge/GATEWAY.md): transmit ring out in payloads of up to 32 bytes,
+ *                    the gateway's ACK payloads into the receive ring
+ *   -DRC_RADIO_UART1 Serial1 (TX1 pin 18, RX1 pin 19), 115200 baud 8N1: a USB-serial adapter
+ *                    or a transparent telemetry radio (SiK); RX interrupt, polled TX
+ *   -DRC_RADIO_UART0 the same on UART0 (below)
  *
  * RC_RADIO_UART0 build (build/avr/rover_core_uart0.elf, `make avr-sim`): the very same program
  * with the radio port on UART0 (TX0 pin 1, RX0 pin 0: the Mega's USB-serial converter), so a
@@ -54,7 +58,9 @@
 #include "drivers/drv_adc_avr.h"
 #include "drivers/drv_escon_avr.h"
 #include "drivers/drv_mpu6050.h"
+#include "drivers/drv_nrf24.h"
 #include "drivers/drv_quad_avr.h"
+#include "drivers/drv_spi_avr.h"
 #include "drivers/drv_tick.h"
 #include "drivers/drv_tick_avr.h"
 #include "drivers/drv_twi_avr.h"
@@ -106,6 +112,13 @@ static uint32_t cycles_now(uint32_t *overflows) {
 
 #if defined(RC_RADIO_UART0) && defined(RC_AVR_BENCH)
 #error "the bench build reports on UART0: RC_RADIO_UART0 is for the flight loop"
+#endif
+
+#if defined(RC_RADIO_UART0) && defined(RC_RADIO_UART1)
+#error "one radio port: RC_RADIO_UART0 or RC_RADIO_UART1"
+#endif
+#if defined(RC_RADIO_UART0) || defined(RC_RADIO_UART1)
+#define RADIO_IS_UART 1
 #endif
 
 #ifdef RC_RADIO_UART0
@@ -221,6 +234,7 @@ static uint16_t link_tx(uint8_t *buf, uint16_t cap, uint32_t now_us) {
     return rc_link_tx(&radio, &core, &in, &out, buf, cap, now_us);
 }
 
+#ifdef RADIO_IS_UART
 static void radio_init(void) {
     RADIO_UBRRn = (uint16_t)RADIO_UBRR;
     RADIO_UCSRnA = _BV(RADIO_U2Xn);
@@ -243,11 +257,51 @@ ISR(RADIO_RX_vect) {
  * it waits for the next tick, so the UART idles during the tick's own work (half the period
  * on average, up to 95 % of it on the busiest ticks): the downlink carries at most the idle
  * share of 11.5 KB/s (the bench models exactly that). A UDRE interrupt would use it all. */
-static void radio_poll_tx(void) {
+static void radio_poll(void) {
     while (tx_tail != tx_head && (RADIO_UCSRnA & _BV(RADIO_UDREn))) {
         RADIO_UDRn = tx_ring[tx_tail++];
     }
 }
+
+static void radio_start(void) {}
+
+#else /* the NRF24L01+ on SPI (drv_nrf24; pins in avr/DRIVERS.md) */
+
+static spi_bus spi;
+static nrf24 nrf;
+static uint8_t nrf_ok; /* 0: the radio failed its init; the rover never hears a command */
+
+static void radio_init(void) { spi_avr_init(&spi); }
+
+/* After the power-on delay: PTX towards the USB radio gateway (bridge/GATEWAY.md). */
+static void radio_start(void) {
+    nrf24_config c;
+    nrf24_config_default(&c);
+    nrf_ok = nrf24_init(&nrf, &spi, &c) == DRV_OK;
+}
+
+/* Between ticks: settle the TX results, the gateway's ACK payloads into the receive ring (the
+ * next tick hands them to rc_link_rx), the transmit ring out in payloads of at most 32 bytes
+ * while the TX FIFO has room. The gateway reassembles the byte stream, so a payload may end
+ * inside a frame. */
+static void radio_poll(void) {
+    if (!nrf_ok) return;
+    uint8_t buf[NRF24_MAX_PAYLOAD];
+    nrf24_poll(&nrf);
+    uint8_t n;
+    while ((n = nrf24_receive(&nrf, buf)) != 0u) {
+        for (uint8_t k = 0; k < n; ++k) rx_push(buf[k]);
+    }
+    while (tx_used()) {
+        const uint8_t used = tx_used();
+        n = used < NRF24_MAX_PAYLOAD ? used : (uint8_t)NRF24_MAX_PAYLOAD;
+        for (uint8_t k = 0; k < n; ++k) buf[k] = tx_ring[(uint8_t)(tx_tail + k)];
+        if (nrf24_send(&nrf, buf, n) != DRV_OK) break; /* TX FIFO full */
+        tx_tail = (uint8_t)(tx_tail + n);
+    }
+}
+
+#endif /* RADIO_IS_UART */
 
 /* ---- flight main loop with the drivers (avr/drivers, avr/DRIVERS.md) ------------------------ */
 
@@ -343,7 +397,8 @@ int main(void) {
     rc_loop_stats.version = 1u;
     timebase_init();
     sei();
-    _delay_ms(100); /* MPU-6050 start-up */
+    _delay_ms(100); /* MPU-6050 start-up, nRF24L01+ Tpor */
+    radio_start();
     /* an IMU that fails its init keeps the motors disabled for good (the core would fly on
      * zeros); the radio still reports the rover */
     const uint8_t imu_ok =
@@ -352,7 +407,7 @@ int main(void) {
     tick_account_init(&book, tick_avr_counter());
     adc_avr_start();
     for (;;) {
-        while (!tick_due(&book, tick_avr_counter())) radio_poll_tx();
+        while (!tick_due(&book, tick_avr_counter())) radio_poll();
         const uint32_t start = cycles_now(0);
         const uint8_t mode = core.mode;
         tick_account_begin(&book, tick_avr_counter());
@@ -363,7 +418,7 @@ int main(void) {
         rc_tick(&core, &in, &out);
         escon_avr_write(out.current_a, imu_ok ? out.mode : (uint8_t)RC_MODE_DISARMED);
         radio_tx(t_us);
-        radio_poll_tx();
+        radio_poll();
         PINB = _BV(PB7);
         loop_stats_add(mode, cycles_now(0) - start, tick_account_end(&book, tick_avr_counter()));
     }
