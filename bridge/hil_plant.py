@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import can
 import numpy as np
 
 from bridge import hil_frames as hf
@@ -39,6 +40,19 @@ BOARD_TICK_S = 0.01
 
 class HilError(ValueError):
     """A HIL run that cannot start or went wrong: one line naming the problem and the fix."""
+
+
+class _Inbox(can.BufferedReader):
+    """The frames python-can's receive thread hands over, and the error that stopped it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.error: Exception | None = None
+
+    def on_error(self, exc: Exception) -> None:
+        """Called in the receive thread: keep the first error for the run loop to report."""
+        if self.error is None:
+            self.error = exc
 
 
 @dataclass(frozen=True)
@@ -298,16 +312,15 @@ def run_hil(
     real time, for ``duration_s`` simulated seconds (the scenario's by default) or until
     ``stop``. Returns HilPlant.summary plus the pacing figures; ``"trace"`` holds the ground
     truth columns (sim.runner.TRACE_COLUMNS)."""
-    import can
-
     duration = scenario.duration if duration_s is None else duration_s
     if not (math.isfinite(duration) and duration > 0):
         raise HilError(f"--duration must be > 0 s, got {duration}")
     plant = HilPlant(scenario, faults)
-    reader = can.BufferedReader()
+    reader = _Inbox()
     notifier = can.Notifier(bus, [reader], timeout=0.05)  # type: ignore[arg-type]
     end = duration - 0.5 * plant.twin.tick_s
     pacer = Pacer(1.0, clock)
+    resync_at: list[float] = []
     try:
         while not stop.is_set() and plant.now < end:
             for fid, data in plant.outgoing():
@@ -316,15 +329,23 @@ def run_hil(
                 except can.CanError as exc:
                     raise HilError(f"CAN send failed ({exc}): check the adapter and bus") from None
             plant.step()
+            resyncs = pacer.resyncs
             wait = pacer.delay(plant.now)
+            if pacer.resyncs != resyncs:
+                resync_at.append(plant.now)
             if wait >= MIN_SLEEP_S:
                 stop.wait(wait)
             while (msg := reader.get_message(0.0)) is not None:
                 if not msg.is_extended_id and not msg.is_remote_frame:
                     plant.receive(msg.arbitration_id, bytes(msg.data))
+            if reader.error is not None:
+                raise HilError(
+                    f"CAN receive failed ({reader.error}): the adapter or its line went away"
+                )
     finally:
         notifier.stop()
     summary = plant.summary(clock() - pacer.wall0, bitrate)
     summary["max_lag_s"] = pacer.max_lag_s
     summary["resyncs"] = pacer.resyncs
+    summary["resync_at_s"] = resync_at
     return summary

@@ -77,6 +77,16 @@ def open_bus(interface: str, channel: str, bitrate: int | None, opts: dict[str, 
         ) from None
 
 
+def close_bus(bus: Any) -> None:
+    """Shut ``bus`` down; an adapter that has already gone away is not an error here."""
+    import can
+
+    try:
+        bus.shutdown()
+    except (can.CanError, OSError):
+        pass
+
+
 def target_checks(name: str, metrics: dict) -> list[dict]:
     """The targets row of scenario ``name`` (spherebench.targets.ROWS), each check with its
     value, bound, the bound widened by HIL_TARGET_MARGIN, and whether it meets that."""
@@ -171,10 +181,10 @@ def cmd_hil(args: argparse.Namespace) -> int:
             args.bitrate or 500_000,
         )
     except HilError as exc:
-        print(f"spherebench: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"spherebench: hil failed: {exc}", file=sys.stderr)
+        return 1
     finally:
-        bus.shutdown()
+        close_bus(bus)
     summary.pop("trace")
     summary["bus"] = f"{interface}:{channel}"
     summary["targets"] = target_checks(scenario.name, summary["metrics"])

@@ -25,13 +25,13 @@ from bridge import hil_frames as hf
 from bridge.hil_plant import FaultPlan, HilError, HilPlant, parse_fault, run_hil
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
-from spherebench.cli import main
+from spherebench.cli import build_parser, main
 from spherebench.hil_cli import parse_can_opts, parse_can_spec
 
 REPO = Path(__file__).resolve().parent.parent
 VECTORS = REPO / "tests" / "data" / "hil_can_vectors.txt"
 ROVER_HIL = REPO / "firmware" / "build" / "host" / "rover_hil"
-PLANT_TIMEOUT_MS = 100  # the board's plant timeout in these runs (a shared, noisy machine)
+PLANT_TIMEOUT_MS = 250  # the board's plant timeout in these runs (a shared, noisy machine)
 
 
 def _vectors() -> dict[str, list[list[str]]]:
@@ -268,23 +268,19 @@ def _fly(scenario_name: str, duration: float, faults: FaultPlan | None = None) -
         bus = board.bus()
         try:
             sc = load_scenario(scenario_name)
-            return run_hil(bus, sc, threading.Event(), duration, faults or FaultPlan())
+            s = run_hil(bus, sc, threading.Event(), duration, faults or FaultPlan())
         finally:
             bus.shutdown()
     finally:
         board.close()
+    # HIL is real time: a plant that fell behind by more than the pacer tolerates (and so,
+    # beyond the board's plant timeout) has not run the experiment this test judges
+    assert s["resyncs"] == 0, f"plant {s['max_lag_s']:.2f} s behind real time at {s['resync_at_s']}"
+    return s
 
 
 def test_speed_step_over_can_meets_the_targets_within_10_percent():
     s = _fly("speed_step_1mps", 12.0)
-    m = s["metrics"]
-    assert m["rise_time_s"] <= 2.0 * 1.1
-    assert m["settling_time_s"] <= 4.0 * 1.1
-    assert m["overshoot_pct"] <= 3.0 * 1.1
-    assert m["pendulum_swing_deg"] <= 2.0 * 1.1
-    # the same core in the loop without CAN (lockstep SIL, same seed) lands close by
-    sil = run_scenario(load_scenario("speed_step_1mps")).summary["metrics"]
-    assert m["rise_time_s"] == pytest.approx(sil["rise_time_s"], rel=0.1)
     # nothing was lost on the way, and the board saw every sample the plant sent
     b, c = s["board"], s["can"]
     assert b["ticks_missed"] == b["frames_lost"] == b["frames_late"] == b["frames_bad"] == 0
@@ -293,14 +289,22 @@ def test_speed_step_over_can_meets_the_targets_within_10_percent():
     assert c["frames_rx"]["setpoint"] >= round(11.9 / 0.01)
     assert [e["mode"] for e in s["modes"]] == ["calibrating", "disarmed", "armed"]
     assert s["link"]["frames_down"]["HEARTBEAT"] >= 11  # the board's MAVLink over the tunnel
+    m = s["metrics"]
+    assert m["rise_time_s"] <= 2.0 * 1.1
+    assert m["settling_time_s"] <= 4.0 * 1.1
+    assert m["overshoot_pct"] <= 3.0 * 1.1
+    assert m["pendulum_swing_deg"] <= 2.0 * 1.1
+    # the same core in the loop without CAN (lockstep SIL, same seed) lands close by
+    sil = run_scenario(load_scenario("speed_step_1mps")).summary["metrics"]
+    assert m["rise_time_s"] == pytest.approx(sil["rise_time_s"], rel=0.1)
 
 
 def test_late_and_lost_frames_are_counted_and_the_board_fails_safe():
-    faults = FaultPlan(drop=((3.0, 3.6),), late=((2.5, 0.025),))
-    s = _fly("speed_step_1mps", 4.6, faults)
+    faults = FaultPlan(drop=((3.0, 3.8),), late=((2.5, 0.025),))
+    s = _fly("speed_step_1mps", 4.8, faults)
     b, c, tr = s["board"], s["can"], s["trace"]
     assert c["frames_delayed_by_fault"] == 1
-    assert c["samples_dropped_by_fault"] == pytest.approx(round(0.6 / 0.01), abs=1)
+    assert c["samples_dropped_by_fault"] == pytest.approx(round(0.8 / 0.01), abs=1)
     # the delayed frame's set closed without it (one tick missed, one frame lost), and the
     # frame itself arrived late and was dropped
     assert b["frames_late"] == 1
@@ -320,16 +324,35 @@ def test_late_and_lost_frames_are_counted_and_the_board_fails_safe():
     assert np.abs(tr["motor1_setpoint_a"][before]).max() > 0.0
     assert s["modes"][-1]["mode"] == "disarmed" and s["modes"][-1]["t"] >= 3.0
     assert b["mode"] == 1
-    after = tr["t"] > 3.7
+    after = tr["t"] > 3.9
     assert np.all(tr["motor1_setpoint_a"][after] == 0.0)
 
 
 def test_lateral_step_over_can_meets_the_targets_within_10_percent():
     s = _fly("lateral_step_10deg", 6.0)
+    assert s["board"]["ticks_missed"] == s["board"]["plant_lost_events"] == 0
     lat = s["metrics"]["lateral_step"]
     assert lat["settling_time_s"] <= 3.0 * 1.1
     assert lat["overshoot_pct"] <= 5.0 * 1.1
     assert lat["roll_rate_rms_deg_s"] <= 0.5 * 1.1
-    assert s["board"]["ticks_missed"] == s["board"]["plant_lost_events"] == 0
     tail = s["trace"]["t"] > 5.0
     assert np.abs(s["trace"]["speed"][tail]).max() < 0.02  # a lateral step alone does not drive
+
+
+def test_a_board_that_goes_away_mid_run_is_one_line_and_exit_1(capsys):
+    build_parser()  # every subcommand's imports done before the clock starts
+    board = Board()
+    killer = threading.Timer(1.5, board.proc.kill)
+    killer.start()
+    try:
+        rc = main(
+            ["hil", "--can", f"slcan:{board.tty}", "--can-opt", "sleep_after_open=0",
+             "--duration", "5"]
+        )  # fmt: skip
+    finally:
+        killer.cancel()
+        board.proc.kill()
+        board.proc.wait(timeout=5)
+    assert rc == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("spherebench: hil failed: CAN ")
