@@ -300,7 +300,7 @@ class HilPlant:
 
 
 def run_hil(
-    bus: object,
+    bus: can.BusABC,
     scenario: Scenario,
     stop: threading.Event,
     duration_s: float | None = None,
@@ -317,7 +317,7 @@ def run_hil(
         raise HilError(f"--duration must be > 0 s, got {duration}")
     plant = HilPlant(scenario, faults)
     reader = _Inbox()
-    notifier = can.Notifier(bus, [reader], timeout=0.05)  # type: ignore[arg-type]
+    notifier = can.Notifier(bus, [reader], timeout=0.05)
     end = duration - 0.5 * plant.twin.tick_s
     pacer = Pacer(1.0, clock)
     resync_at: list[float] = []
@@ -325,7 +325,7 @@ def run_hil(
         while not stop.is_set() and plant.now < end:
             for fid, data in plant.outgoing():
                 try:
-                    bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))  # type: ignore[attr-defined]
+                    bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
                 except can.CanError as exc:
                     raise HilError(f"CAN send failed ({exc}): check the adapter and bus") from None
             plant.step()
