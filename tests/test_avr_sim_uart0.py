@@ -260,3 +260,41 @@ def test_the_tick_cost_is_counted_in_cycles_against_the_period_by_the_firmware(f
     armed = cost["by_mode"]["armed"]["cycles"]
     assert 0 < armed["min"] <= armed["mean"] <= armed["max"] < cost["period_cycles"]
     assert cost["overruns"] == 0
+
+
+def test_the_harness_refuses_a_missing_firmware_or_a_bad_option_in_one_line(tmp_path):
+    subprocess.run(
+        ["make", "--no-print-directory", "-C", str(FIRMWARE), "build/host/simavr_pty"],
+        capture_output=True, check=True, timeout=120,
+    )  # fmt: skip
+    harness = str(run_sim.HARNESS)
+    for args, needle in (
+        ([str(tmp_path / "nope.elf")], "make -C firmware avr-sim"),
+        (["-s", "-1", str(run_sim.ELF)], "bad -s"),
+        (["-q", str(run_sim.ELF)], "unknown option"),
+    ):
+        r = subprocess.run([harness, *args], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and needle in lines[0], (args, r.stderr)
+        assert "SIMAVR_PTY" not in r.stdout
+
+
+def test_tick_cost_summarises_the_firmwares_counts_against_the_period():
+    stats = {
+        "sim_s": 2.0, "wall_s": 2.1, "realtime_factor": 0.952, "slips": 1,
+        "uart": {"rx_bytes": 0, "rx_dropped": 0, "tx_bytes": 10, "tx_dropped": 0},
+        "period_cycles": 160_000, "overruns": 0,
+        "by_mode": {
+            "calibrating": {"n": 4, "min": 10, "max": 40, "sum": 100},
+            "armed": {"n": 1, "min": 80_000, "max": 80_000, "sum": 80_000},
+        },
+    }  # fmt: skip
+    cost = run_sim.tick_cost(stats)
+    assert cost["ticks"] == 5
+    assert cost["by_mode"]["calibrating"]["cycles"] == {"min": 10, "mean": 25.0, "max": 40}
+    assert cost["by_mode"]["armed"]["pct_of_period"]["mean"] == 50.0
+    assert cost["by_mode"]["armed"]["ms"]["max"] == 5.0  # 80 000 cycles at 16 MHz
+    assert cost["all"]["cycles"] == {"min": 10, "mean": 80_100 / 5, "max": 80_000}
+    with pytest.raises(ValueError, match="rc_loop_stats"):
+        run_sim.tick_cost({**stats, "by_mode": None})

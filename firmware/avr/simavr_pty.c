@@ -372,6 +372,7 @@ int main(int argc, char **argv) {
     const char *link = NULL;
     double freq = 16e6, speed = 1.0, stats_period = 1.0, duration = 0.0;
     int opt;
+    opterr = 0; /* our one line, not getopt's */
     while ((opt = getopt(argc, argv, "m:f:s:p:d:l:")) != -1) {
         double v = 0.0;
         switch (opt) {
@@ -393,7 +394,8 @@ int main(int argc, char **argv) {
             if (!parse_double(optarg, &v) || v < 0.0) return usage("bad -d (s, >= 0)");
             duration = v;
             break;
-        default: return usage("unknown option");
+        default: return usage(strchr("mfspdl", optopt) ? "an option without its value"
+                                                         : "unknown option");
         }
     }
     if (optind != argc - 1) return usage("one firmware ELF expected");
