@@ -1,6 +1,6 @@
 """``spherebench bench replay``: how fast ``spherebench replay --fast`` plays a long mission.
 
-    spherebench bench replay [--minutes M] [--log FILE.tlog] [--radio nrf24|ideal]
+    spherebench bench replay [--minutes M] [--log FILE.tlog] [--radio nrf24|ideal] [--repeats N]
                              [--baselines all|decode|none] [--json]
 
 Issue 5's target: ``--fast`` processes a 60-minute mission in under 60 s, i.e. more than
@@ -27,6 +27,7 @@ import json
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -215,23 +216,32 @@ def time_command(path: Path, rrd: Path) -> tuple[dict[str, Any], dict[str, Any]]
     return stage, summary
 
 
+def _shorter(a: dict[str, Any] | None, b: dict[str, Any]) -> dict[str, Any]:
+    return b if a is None or b["wall_s"] < a["wall_s"] else a
+
+
 def bench_replay(
     minutes: float = 60.0,
     log: str | Path | None = None,
     radio: str = "nrf24",
     baselines: str = "all",
     workdir: str | Path | None = None,
+    repeats: int = 1,
 ) -> dict[str, Any]:
     """Make (or take ``log``) a mission log of ``minutes`` simulated minutes, replay it as
     ``spherebench replay --fast`` does, and time the baselines (``baselines``: "all", "decode"
     (read + decode only) or "none"). Temporary files (log, .rrd) go in ``workdir`` (default: a
-    temporary folder, removed after). The report: the log, each stage (wall s, frames, frames/s,
-    x real time), each baseline's share of the replay's time, the target and whether it is
+    temporary folder, removed after). Each stage runs ``repeats`` times in turn and its
+    shortest run is kept (the machine is shared: the least disturbed run is the closest to the
+    cost). The report: the log, each stage (wall s, frames, frames/s, x real time), each
+    baseline's share of the replay's time, each part's cost, the target and whether it is
     met."""
     if baselines not in BASELINES:
         raise BenchReplayError(
             f"--baselines must be one of {', '.join(BASELINES)}, got {baselines!r}"
         )
+    if repeats < 1:
+        raise BenchReplayError(f"--repeats must be >= 1, got {repeats}")
     with contextlib.ExitStack() as stack:
         if workdir is None:
             workdir = stack.enter_context(tempfile.TemporaryDirectory(prefix="bench-replay-"))
@@ -244,13 +254,21 @@ def bench_replay(
         else:
             path = Path(log)
         counted = log_downlink(path)
-        full, summary = time_command(path, work / "replay.rrd")
-        stages = []
+        runs: list[Callable[[], dict[str, Any]]] = []
         if baselines in ("all", "decode"):
-            stages += [time_read(path), time_decode(path)]
+            runs += [lambda: time_read(path), lambda: time_decode(path)]
         if baselines == "all":
             for i, (name, off) in enumerate(ABLATIONS):
-                stages.append(time_station(path, off, work / f"ablation{i}.rrd", name))
+                rrd = work / f"ablation{i}.rrd"
+                runs.append(lambda off=off, rrd=rrd, name=name: time_station(path, off, rrd, name))
+        best: list[dict[str, Any] | None] = [None] * (len(runs) + 1)
+        summary: dict[str, Any] = {}
+        for _ in range(repeats):
+            stage, summary = time_command(path, work / "replay.rrd")
+            best[0] = _shorter(best[0], stage)
+            for k, run in enumerate(runs, 1):
+                best[k] = _shorter(best[k], run())
+        full, stages = best[0], best[1:]
     for s in stages:
         s["share_of_replay"] = s["wall_s"] / full["wall_s"]
     # what one part costs: the replay's time less the same replay without that part
@@ -266,6 +284,7 @@ def bench_replay(
             "length_s": length,
             "made": made,
         },
+        "repeats": repeats,
         "replay": full,
         "baselines": stages,
         "part_cost_s": costs,
@@ -339,7 +358,9 @@ def cmd_bench_replay(args: argparse.Namespace) -> int:
     from spherebench.output import finite_json
 
     try:
-        report = bench_replay(args.minutes, args.log, args.radio, args.baselines)
+        report = bench_replay(
+            args.minutes, args.log, args.radio, args.baselines, repeats=args.repeats
+        )
     except (BenchReplayError, EndpointError, OSError) as exc:
         print(f"spherebench bench replay: {exc}", file=sys.stderr)
         return 2
@@ -363,5 +384,6 @@ def add_parsers(bsub: Any) -> None:
         "--baselines", choices=BASELINES, default="all",
         help="all: read, decode and the station without each part; decode: read and decode",
     )  # fmt: skip
+    p.add_argument("--repeats", type=int, default=1, help="runs per stage, shortest kept")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_bench_replay)

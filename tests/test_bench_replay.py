@@ -127,11 +127,13 @@ def test_saved_rrd_has_the_ground_estimates_at_the_display_rate(bench):
 def test_cli_replays_a_given_log_and_exits_by_the_target(bench, capsys):
     _, work = bench
     log = work / "mission.tlog"
-    code = main(["bench", "replay", "--log", str(log), "--baselines", "none", "--json"])
+    code = main(
+        ["bench", "replay", "--log", str(log), "--baselines", "none", "--repeats", "2", "--json"]
+    )
     r = json.loads(capsys.readouterr().out)
     assert code == (0 if r["target"]["met"] else 1)
     assert r["log"]["path"] == str(log) and r["log"]["made"] is None
-    assert r["baselines"] == []
+    assert r["baselines"] == [] and r["repeats"] == 2
     assert r["replay"]["frames"] == log_downlink(log)["downlink_frames"]
     assert math.isfinite(r["replay"]["wall_s"]) and r["replay"]["wall_s"] > 0
 
@@ -142,6 +144,7 @@ def test_cli_replays_a_given_log_and_exits_by_the_target(bench, capsys):
         (["--minutes", "0"], "--minutes must be > 0"),
         (["--minutes", "61"], "--minutes must be > 0 and <= 60"),
         (["--log", "/nonexistent/m.tlog"], "/nonexistent/m.tlog: cannot read"),
+        (["--repeats", "0"], "--repeats must be >= 1"),
     ],
 )
 def test_bad_values_are_one_line_errors_exit_2(argv, needle, capsys):
