@@ -1,7 +1,8 @@
 # The two commands of the README's quickstart:
 #   make demo   set everything up and run the headless demo (JSON summary + PNG plot in out/)
 #   make test   set everything up and run every check (lint, format, tests, firmware unit tests,
-#               the firmware's AVR build and its RAM budget, a short fuzz run of the MAVLink parser)
+#               the firmware's AVR build and its RAM budget, the USB gateway's tests, .hex and its
+#               check in simavr, a short fuzz run of the MAVLink parser)
 # make fuzz-protocol: the long robustness runs of both MAVLink parsers (C libFuzzer, Python).
 # uv comes from PyPI if the machine lacks it; Python packages from uv.lock; Debian packages
 # (C compiler, cmocka, AVR toolchain, simavr, clang for libFuzzer) through
@@ -144,6 +145,7 @@ test: test-deps setup
 	$(UV) run pytest -q
 	$(MAKE) --no-print-directory -C firmware test
 	$(MAKE) --no-print-directory -C firmware avr
+	$(MAKE) --no-print-directory -C firmware/gateway test
 	$(MAKE) --no-print-directory protocol-fuzz-smoke
 
 bench: setup
