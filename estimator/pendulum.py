@@ -51,6 +51,7 @@ Constants: shell radius 0.25 m (thesis table 4.1); sensor lever arms from the IM
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
@@ -109,8 +110,11 @@ def _transition(dt: float) -> np.ndarray:
     return f
 
 
+@lru_cache(maxsize=256)
 def _process_noise(dt: float, p: KalmanParams) -> np.ndarray:
-    """Process noise over ``dt`` (s), continuous white noise integrated exactly."""
+    """Process noise over ``dt`` (s), continuous white noise integrated exactly. Cached (read
+    only): telemetry steps take a few distinct values (whole ms), and four filterpy
+    Q_continuous_white_noise + scipy block_diag calls per predict were most of a replay's time."""
     q = np.zeros((N_STATES, N_STATES))
     q[TH : TH + 3, TH : TH + 3] = Q_continuous_white_noise(3, dt, p.q_pitch_jerk)
     q[BE : BE + 3, BE : BE + 3] = Q_continuous_white_noise(3, dt, p.q_beta_jerk)
@@ -119,6 +123,7 @@ def _process_noise(dt: float, p: KalmanParams) -> np.ndarray:
     q[PSD, PSD] = p.q_yaw_acc * dt
     for i in range(BD, BD + 6):
         q[i, i] = p.q_bias * dt
+    q.setflags(write=False)
     return q
 
 

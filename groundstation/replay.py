@@ -51,35 +51,47 @@ def open_replay(
     return ep
 
 
+class Replay:
+    """A log opened for ``replay_into``: its replay endpoint and, for a fast replay, the
+    virtual clock the endpoint runs on (None: the wall clock)."""
+
+    def __init__(
+        self, path: str | Path, speed: float = 1.0, from_s: float = 0.0, fast: bool = False
+    ) -> None:
+        """Open ``path`` (EndpointError / ValueError, one line, for a bad log or value)."""
+        self.clock = _VirtualClock() if fast else None
+        if self.clock is not None:
+            self.endpoint = open_replay(path, 1.0, from_s, self.clock)
+        else:
+            self.endpoint = open_replay(path, speed, from_s)
+
+    def close(self) -> None:
+        """Close the endpoint (idempotent)."""
+        self.endpoint.close()
+
+
 def replay_into(
     station: GroundStation,
-    path: str | Path,
-    speed: float = 1.0,
-    from_s: float = 0.0,
-    fast: bool = False,
+    replay: Replay,
     stop: threading.Event | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> dict:
-    """Play ``path`` into ``station`` until the log ends or ``stop`` is set; ``progress(pos_s,
-    length_s)`` after each poll. Returns the endpoint's final status."""
+    """Play ``replay`` into ``station`` until the log ends or ``stop`` is set (then close it);
+    ``progress(pos_s, length_s)`` after each poll. Returns the endpoint's final status."""
     stop = stop or threading.Event()
-    if fast:
-        vclock = _VirtualClock()
-        ep = open_replay(path, 1.0, from_s, vclock)
-    else:
-        ep = open_replay(path, speed, from_s)
+    ep, vclock = replay.endpoint, replay.clock
     length = ep.status()["length_s"]
     try:
         while not ep.finished and not stop.is_set():
-            if fast:
+            if vclock is not None:
                 vclock.t += FAST_STEP_S
             data = ep.poll()
             if data:
                 station.on_downlink(data, ep.elapsed_s)
             if progress is not None:
                 progress(min(ep.elapsed_s, length), length)
-            if not fast:
+            if vclock is None:
                 stop.wait(PACED_POLL_S)
         return ep.status()
     finally:
-        ep.close()
+        replay.close()

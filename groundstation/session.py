@@ -184,6 +184,7 @@ class GcsSession:
         self._last_seq: int | None = None
         self._last_rx: float | None = None
         self._window: deque[tuple[float, int]] = deque()  # (t, frames missing before this one)
+        self._window_missing = 0  # sum of the window's missing counts, kept as it changes
         self.frames_received = 0
         self.frames_missing = 0
         self.rssi: int | None = None
@@ -333,6 +334,7 @@ class GcsSession:
         self.frames_received += 1
         self.frames_missing += missing
         self._window.append((now_s, missing))
+        self._window_missing += missing
 
     def _on_heartbeat(self, msg: Message, now_s: float) -> None:
         self._last_hb = now_s
@@ -378,8 +380,8 @@ class GcsSession:
     def _loss(self, now_s: float) -> tuple[float, int]:
         w = self._window
         while w and w[0][0] < now_s - LOSS_WINDOW_S:
-            w.popleft()
-        missing = sum(m for _, m in w)
+            self._window_missing -= w.popleft()[1]
+        missing = self._window_missing
         expected = missing + len(w)
         return (missing / expected if expected else 0.0), expected
 
@@ -446,7 +448,7 @@ class GcsSession:
         if self._link == "lost":
             return 0.0
         w = self._window
-        return 100.0 * len(w) / (len(w) + sum(m for _, m in w)) if w else 0.0
+        return 100.0 * len(w) / (len(w) + self._window_missing) if w else 0.0
 
     def summary(self) -> dict[str, object]:
         """What the session saw, JSON-ready: link state, rover mode, frame counts, commands."""

@@ -172,11 +172,11 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
     """The replay as ``spherebench replay --fast --save rrd --viewer none`` builds it, with
     the StationParts named in ``off`` switched off; wall s from opening the station to the
     closed .rrd, frames the station took."""
-    from groundstation.replay import open_replay, replay_into
+    from groundstation.replay import Replay, replay_into
     from spherebench.gcs_cli import close_station, open_station
 
     t0 = time.perf_counter()
-    open_replay(path).close()  # as cmd_replay: the log is checked before the view opens
+    replay = Replay(path, fast=True)  # as cmd_replay: the log is opened before the view
     args = argparse.Namespace(viewer="none", save=str(rrd), mavlink_out=None)
     with contextlib.redirect_stderr(io.StringIO()):
         station = open_station(args, "replay", time.time(), with_session=True)
@@ -186,7 +186,7 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
                 obj.close()
             setattr(station.parts, part, None)
         try:
-            status = replay_into(station, path, 1.0, 0.0, True, threading.Event(), None)
+            status = replay_into(station, replay, threading.Event(), None)
         finally:
             close_station(station)
     wall = time.perf_counter() - t0

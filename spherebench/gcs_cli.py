@@ -232,11 +232,11 @@ def run_gcs(args: argparse.Namespace) -> dict:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``spherebench replay``: a mission log through the ground station as if live."""
-    from groundstation.replay import open_replay, replay_into
+    from groundstation.replay import Replay, replay_into
     from spherebench.live import _stop_on_signals
 
     path = Path(args.tlog)
-    open_replay(path, args.speed, args.from_s).close()  # a bad log is refused before the view
+    replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view
     started = time.time()
     station = open_station(args, "replay", started, with_session=True)
     progress = _replay_progress(not args.json)
@@ -244,9 +244,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     wall0 = time.monotonic()
     try:
         with _stop_on_signals(stop):
-            status = replay_into(
-                station, path, args.speed, args.from_s, args.fast, stop, progress.update
-            )
+            status = replay_into(station, replay, stop, progress.update)
     finally:
         progress.close()
         close_station(station)
