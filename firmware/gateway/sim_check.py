@@ -15,8 +15,12 @@ previous run): only STATUS frames (no rover on the air), none rejected, sequence
 consecutive, version 1, radio_ok clear (no chip answers), max_payload 32, uptime exactly
 GW_STATUS_PERIOD_MS apart, link_quality 255 (nothing received), and once the host's frames were
 in: host_bad_frames 1 (the broken one) and max_rt 1 (the good one, dropped: no rover heard for
-GW_STALE_MS). Prints one JSON line; exits 0 when every check holds, 1 when one fails or the
-gateway never reports (--timeout s of wall time), 2 when the ELF or the harness is missing.
+GW_STALE_MS). Then the bridge's own serial endpoint (bridge/serial_endpoint.py) opens the same
+pty: the gateway must be alive to it, the payload it sends must come back counted in the
+gateway's max_rt, and its RADIO_STATUS must say what GATEWAY.md maps the report to (rssi 255,
+txbuf 100, fixed 0, rxerrors at least max_rt). Prints one JSON line; exits 0 when every check
+holds, 1 when one fails or the gateway never reports (--timeout s of wall time), 2 when the
+ELF or the harness is missing.
 """
 
 from __future__ import annotations
@@ -31,12 +35,14 @@ import time
 import tty
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from bridge.gateway_framing import (  # noqa: E402  (the repo on the path first)
+from bridge.endpoint import EndpointContext, make_endpoint  # noqa: E402  (the repo path first)
+from bridge.gateway_framing import (  # noqa: E402
     MAX_PAYLOAD,
     STATUS_VERSION,
     FrameDecoder,
@@ -65,6 +71,9 @@ class Observed:
     sent_at: int = -1
     payloads: int = 0
     bad_frames: int = 0
+    endpoint: dict[str, Any] = field(default_factory=dict)
+    """The bridge's serial endpoint on the same pty afterwards: its status when the gateway's
+    report counted the payload the endpoint sent, or the last one seen."""
 
 
 def broken_frame() -> bytes:
@@ -110,7 +119,32 @@ def check(seen: Observed, reports: int) -> list[str]:
                 f"host_bad_frames {last.host_bad_frames}, max_rt {last.max_rt}: 1 and 1 "
                 "expected (one broken frame, one payload with no rover to take it)"
             )
+    problems += check_endpoint(seen.endpoint)
     return sorted(set(problems))
+
+
+def check_endpoint(st: dict[str, Any]) -> list[str]:
+    """The problems with the serial endpoint's view of the gateway (bridge/GATEWAY.md, "What
+    the ground station sees"): alive, its payload taken and counted, RADIO_STATUS as the
+    report says."""
+    if not st:
+        return ["the serial endpoint never heard the gateway"]
+    problems = []
+    gw, radio = st.get("gateway") or {}, st.get("radio_status") or {}
+    if not st.get("alive"):
+        problems.append("the serial endpoint does not see the gateway alive")
+    if st.get("payloads_out") != 1 or gw.get("max_rt") != 2:
+        problems.append(
+            f"endpoint sent {st.get('payloads_out')} payloads, gateway max_rt "
+            f"{gw.get('max_rt')}: 1 and 2 expected (its payload, dropped: no rover)"
+        )
+    want = {"rssi": 255, "remrssi": 255, "noise": 255, "remnoise": 255, "txbuf": 100, "fixed": 0}
+    for name, value in want.items():
+        if radio.get(name) != value:
+            problems.append(f"RADIO_STATUS {name} {radio.get(name)}, {value} expected")
+    if radio.get("rxerrors", 0) < gw.get("max_rt", 0):
+        problems.append("RADIO_STATUS rxerrors below the gateway's max_rt")
+    return problems
 
 
 def run(elf: Path, simavr: Path, reports: int, timeout_s: float) -> Observed:
@@ -131,7 +165,11 @@ def run(elf: Path, simavr: Path, reports: int, timeout_s: float) -> Observed:
             raise SimCheckError(f"simavr_pty did not start ({line.strip() or 'no output'})")
         fd = os.open(json.loads(rest)["pty"], os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         tty.setraw(fd)
-        return _talk(fd, reports, timeout_s)
+        seen = _talk(fd, reports, timeout_s)
+        os.close(fd)
+        fd = -1
+        seen.endpoint = _endpoint(json.loads(rest)["pty"], timeout_s)
+        return seen
     finally:
         if fd >= 0:
             os.close(fd)
@@ -170,6 +208,29 @@ def _talk(fd: int, reports: int, timeout_s: float) -> Observed:
     return seen
 
 
+def _endpoint(pty: str, timeout_s: float) -> dict[str, Any]:
+    """The bridge's serial endpoint on the pty: wait for the gateway's report, send one
+    payload, wait for the report that counts it (max_rt 2); its status then (or at timeout)."""
+    ep = make_endpoint(f"serial:{pty}", EndpointContext("sim-check"))
+    ep.open()
+    try:
+        deadline = time.monotonic() + timeout_s
+        sent = False
+        st: dict[str, Any] = {}
+        while time.monotonic() < deadline:
+            ep.poll()
+            st = ep.status()
+            if not sent and st["alive"] and st["gateway"]:
+                ep.send(b"\xfd\x09")  # 2 bytes of a MAVLink frame: one payload
+                sent = True
+            if sent and (st["gateway"] or {}).get("max_rt", 0) >= 2:
+                break
+            time.sleep(0.02)
+        return st
+    finally:
+        ep.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module docstring); returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -191,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({
         "elf": str(args.elf), "reports": len(seen.statuses), "ok": not problems,
         "problems": problems, "last_status": last.__dict__ if last else None,
+        "endpoint": {k: seen.endpoint.get(k) for k in ("alive", "payloads_out", "radio_status")},
     }))  # fmt: skip
     return 1 if problems else 0
 
