@@ -22,12 +22,14 @@ from spherebench.cli import main
 from spherebench.demo import loopback_twin_and_bridge
 
 ROVER = "gcs1"
+# arm at 2 s: well after the rover's 1-s boot calibration, so the arm is never retried because
+# the rover was still calibrating (a retry moves the arm by 0.5 s, in resim as much as live)
 SCRIPT = """
-duration = 8.0
-reference = [[0.0, 0.0, 0.0], [1.5, 0.8, 0.0], [4.5, 0.0, 0.0]]
-enable = [[1.2, 6.5]]
-arm = [1.0]
-disarm = [6.6]
+duration = 9.0
+reference = [[0.0, 0.0, 0.0], [2.5, 0.8, 0.0], [5.5, 0.0, 0.0]]
+enable = [[2.2, 7.5]]
+arm = [2.0]
+disarm = [7.6]
 """
 
 
