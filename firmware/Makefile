@@ -3,7 +3,7 @@
 #   make test        build and run the cmocka unit tests on the host
 #   make avr         build/avr/rover_core.elf and .hex for the ATmega2560 (core + MAVLink link +
 #                    UART1 radio port) + size report: flash, static RAM, worst-case stack (fails
-#                    above budget)
+#                    above budget); also rover_core_pcint.elf (encoders on PCINT, not LS7366R)
 #   make avr-sim     the same with the radio on UART0 (build/avr/rover_core_uart0.elf, .hex) and
 #                    build/host/simavr_pty, which runs it in simavr with UART0 on a pty
 #   make avr-sim-cost  its tick cost in simavr, armed over MAVLink through the pty (run_sim.py)
@@ -130,6 +130,25 @@ avr-drivers: build/avr/drivers_example.elf
 
 avr: avr-drivers
 .PHONY: avr-drivers
+
+# The flight build on the pin-change encoder decoder instead of the LS7366R counters
+# (-DRC_ENCODERS_PCINT: a bench without the counter board; avr/DRIVERS.md has its 0.40 m/s
+# limit); `make avr` builds it too, so the option cannot rot.
+AVR_PCINT_OBJ := $(patsubst %.c,build/avr/pcint/%.o,$(notdir $(AVR_SRC)))
+
+build/avr/pcint/%.o: %.c $(AVR_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -DRC_ENCODERS_PCINT -fstack-usage -c $< -o $@
+
+build/avr/rover_core_pcint.elf: $(AVR_PCINT_OBJ)
+	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
+
+avr-pcint: build/avr/rover_core_pcint.elf build/avr/rover_core_pcint.hex
+	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
+		--su-dir build/avr/pcint
+
+avr: avr-pcint
+.PHONY: avr-pcint
 
 clean:
 	rm -rf build

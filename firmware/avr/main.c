@@ -2,12 +2,19 @@
  *
  * Default build (build/avr/rover_core.elf, .hex): the flight main loop on the drivers of
  * avr/drivers (pins and registers in avr/DRIVERS.md). Boot: ESCONs first (enables low), radio,
- * TWI, encoders, ADC, the 10 ms tick (Timer4), interrupts on, 100 ms for the IMUs' and the
- * radio's power-on, then both MPU-6050s (an IMU that fails its init keeps the motors disabled
- * for good) and the radio. Each tick: the sample time from the tick count, both IMU bursts,
+ * TWI, (PCINT build: the encoder decoder,) ADC, the 10 ms tick (Timer4), interrupts on, 100 ms
+ * for the IMUs' and the radio's power-on, then the two encoder counters, both MPU-6050s (an IMU
+ * or a counter that fails its init keeps the motors disabled for good) and the radio. Each tick: the sample time from the tick count, both IMU bursts,
  * both encoder counts, the ADC set started a tick earlier, the bytes the radio received to
  * rc_link_rx, rc_tick, the ESCON set values and enables, the telemetry due into the transmit
  * ring.
+ *
+ * Encoders, by build option:
+ *   default            two LS7366R hardware quadrature counters on the SPI (drv_ls7366r, SS/
+ *                      pins 46 and 45): exact at any rover speed; a counter that does not
+ *                      answer at boot (MDR0 read-back) keeps the motors disabled for good
+ *   -DRC_ENCODERS_PCINT the pin-change decoder (drv_quad, A8..A11) for a bench without the
+ *                      counter board: all of the CPU at 0.40 m/s, edges lost beyond
  *
  * The radio port is two byte rings, MAVLink v2 both ways: received bytes go into one, which the
  * next tick hands to rc_link_rx; rc_link_tx's frames go into the other, which the main loop
@@ -59,7 +66,11 @@
 #include "drivers/drv_escon_avr.h"
 #include "drivers/drv_mpu6050.h"
 #include "drivers/drv_nrf24.h"
+#ifdef RC_ENCODERS_PCINT
 #include "drivers/drv_quad_avr.h"
+#else
+#include "drivers/drv_ls7366r_avr.h"
+#endif
 #include "drivers/drv_spi_avr.h"
 #include "drivers/drv_tick.h"
 #include "drivers/drv_tick_avr.h"
@@ -312,6 +323,18 @@ static i2c_bus i2c;
 static tick_account book;
 static uint16_t imu_errors; /* failed bursts: the last good sample stays in `in` */
 
+#ifdef RC_ENCODERS_PCINT
+static void encoders_init(void) { quad_avr_init(); } /* before sei() */
+static uint8_t encoders_start(void) { return 1u; }
+static void encoders_read(int32_t counts[2]) { quad_avr_read(counts); }
+#else
+static void encoders_init(void) {}
+/* After the power-on delay, before the radio (ls7366r_avr_init sets the SPI up and drives the
+ * NRF24's CE low): both counters must answer, or the core would fly on zero counts. */
+static uint8_t encoders_start(void) { return ls7366r_avr_init() == 3u; }
+static void encoders_read(int32_t counts[2]) { ls7366r_avr_read(counts); }
+#endif
+
 /* Both IMU bursts (~0.4 ms each at 400 kHz), both encoder counts, the ADC codes of the set
  * started a tick earlier (and the next set started). */
 static void sensors_read(rc_inputs *s, uint32_t t_us) {
@@ -328,7 +351,7 @@ static void sensors_read(rc_inputs *s, uint32_t t_us) {
     } else {
         ++imu_errors;
     }
-    quad_avr_read(s->encoder);
+    encoders_read(s->encoder);
     s->adc_fresh = adc_avr_take(&s->adc_pack_v, &s->adc_pack_i);
     adc_avr_start();
     s->t_us = t_us;
@@ -390,7 +413,7 @@ int main(void) {
     rc_link_init(&radio, ROVER_SYSTEM_ID, ROVER_COMPONENT_ID);
     radio_init();
     twi_avr_init(&i2c);
-    quad_avr_init();
+    encoders_init();
     adc_avr_init();
     tick_avr_init();
     rc_loop_stats.period_cycles = TICK_AVR_PERIOD_US * (F_CPU / 1000000UL);
@@ -398,11 +421,13 @@ int main(void) {
     timebase_init();
     sei();
     _delay_ms(100); /* MPU-6050 start-up, nRF24L01+ Tpor */
+    const uint8_t enc_ok = encoders_start();
     radio_start();
-    /* an IMU that fails its init keeps the motors disabled for good (the core would fly on
-     * zeros); the radio still reports the rover */
+    /* an IMU or an encoder counter that fails its init keeps the motors disabled for good (the
+     * core would fly on zeros); the radio still reports the rover */
     const uint8_t imu_ok =
         mpu6050_init(&i2c, IMU_PEND) == DRV_OK && mpu6050_init(&i2c, IMU_DIFF) == DRV_OK;
+    const uint8_t sensors_ok = imu_ok && enc_ok;
 
     tick_account_init(&book, tick_avr_counter());
     adc_avr_start();
@@ -416,7 +441,7 @@ int main(void) {
         sensors_read(&in, t_us);
         radio_rx(t_us);
         rc_tick(&core, &in, &out);
-        escon_avr_write(out.current_a, imu_ok ? out.mode : (uint8_t)RC_MODE_DISARMED);
+        escon_avr_write(out.current_a, sensors_ok ? out.mode : (uint8_t)RC_MODE_DISARMED);
         radio_tx(t_us);
         radio_poll();
         PINB = _BV(PB7);

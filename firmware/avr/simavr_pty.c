@@ -14,7 +14,10 @@
  * The board around the AVR, as the rover at rest, level, on a charged pack: two MPU-6050s on
  * the TWI bus (0x68 pendulum, 0x69 differential box: WHO_AM_I, configuration writes, 14-byte
  * bursts of a still IMU), 3.509 V on ADC0 (a 28.07 V pack through 1:8) and 2.553 V on ADC1
- * (ACS712-30A at 0.8 A), AVcc 5 V; encoder pins that never change. Two simavr 1.6 TWI bugs are
+ * (ACS712-30A at 0.8 A), AVcc 5 V; two LS7366R encoder counters at rest on the SPI (SS/ on
+ * PL3 = pin 46 and PL4 = pin 45: MDR0/MDR1 written and read back, CNTR 0, LOAD OTR / RD OTR;
+ * the cycles between the two chips' LOAD OTR go out in TICKSTATS as "ls7366r") and encoder
+ * pins that never change (the PCINT build). Two simavr 1.6 TWI bugs are
  * corrected here as the chip behaves (datasheet 2549Q section 24): SLA+W is reported as a data
  * byte (0x28/0x30 for 0x18/0x20) and writing TWINT does not clear it without the TWI interrupt.
  *
@@ -48,6 +51,8 @@
 #include <unistd.h>
 
 #include <avr_adc.h>
+#include <avr_ioport.h>
+#include <avr_spi.h>
 #include <avr_twi.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
@@ -126,6 +131,17 @@ static struct {
     avr_irq_t *twi_in;
     uint64_t twi_msgs;
     int sla_w_sent; /* a START with a write address went out: its status is due */
+    struct {
+        int selected;       /* SS/ low */
+        int idx;            /* bytes of this transmission cycle */
+        uint8_t ir, mdr0, mdr1;
+        uint32_t cntr, otr; /* at rest: CNTR stays 0 */
+        uint64_t loads;     /* LOAD OTR instructions */
+        avr_cycle_count_t load_cycle;
+    } ls[2];
+    avr_irq_t *spi_in;
+    uint8_t spi_miso; /* the byte the SPI completes with */
+    uint64_t ls_skew_max, ls_skew_n, ls_skew_sum; /* cycles, encoder 1's LOAD to encoder 2's */
 } h;
 
 static void on_signal(int sig) {
@@ -236,7 +252,88 @@ static void twi_status_hook(struct avr_irq_t *irq, uint32_t value, void *param) 
     h.sla_w_sent = 0;
 }
 
+/* The LS7366R counters (datasheet IR byte: B7:B6 CLR/RD/WR/LOAD, B5:B3 the register). simavr
+ * 1.6 completes every SPI byte 100 us after the SPDR write whatever the clock divider (the
+ * counters' 12 bytes a tick would take 1.2 ms instead of 48 us, and starve the polled UART):
+ * the harness wraps the SPI's SPDR write, disarms that completion and completes the byte itself
+ * after 8 SCK periods of the divider in SPCR/SPSR, through the SPI's input IRQ, which puts MISO
+ * into SPDR and sets SPIF. Nothing selected: MISO reads 0, as simavr leaves it. */
+#define SPCR_ADDR 0x4Cu
+#define SPSR_ADDR 0x4Du
+#define SPDR_ADDR 0x4Eu
+
+static void ls_cs_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq;
+    const int i = (int)(intptr_t)param;
+    h.ls[i].selected = value == 0u;
+    h.ls[i].idx = 0;
+}
+
+static avr_cycle_count_t spi_done(struct avr_t *avr, avr_cycle_count_t when, void *param) {
+    (void)avr;
+    (void)when;
+    (void)param;
+    avr_raise_irq(h.spi_in, h.spi_miso);
+    return 0;
+}
+
+static uint8_t ls_byte(int i, uint8_t mosi, avr_cycle_count_t done) {
+    const int k = h.ls[i].idx++ - 1; /* data byte index, -1 for the instruction */
+    if (k < 0) {
+        h.ls[i].ir = mosi;
+        if (mosi == 0xE8u) { /* LOAD OTR */
+            h.ls[i].otr = h.ls[i].cntr;
+            h.ls[i].loads++;
+            h.ls[i].load_cycle = done;
+            if (i == 1 && h.ls[0].loads == h.ls[1].loads) {
+                const uint64_t d = done - h.ls[0].load_cycle;
+                if (d > h.ls_skew_max) h.ls_skew_max = d;
+                h.ls_skew_sum += d;
+                h.ls_skew_n++;
+            }
+        }
+        if (mosi == 0x20u) h.ls[i].cntr = 0; /* CLR CNTR */
+        return 0;
+    }
+    if (h.ls[i].ir == 0x88u && k == 0) h.ls[i].mdr0 = mosi; /* WR MDR0 */
+    if (h.ls[i].ir == 0x90u && k == 0) h.ls[i].mdr1 = mosi; /* WR MDR1 */
+    if (h.ls[i].ir == 0x48u && k == 0) return h.ls[i].mdr0;
+    if (h.ls[i].ir == 0x50u && k == 0) return h.ls[i].mdr1;
+    if (h.ls[i].ir == 0x68u && k < 4) return (uint8_t)(h.ls[i].otr >> (24 - 8 * k)); /* MSB 1st */
+    return 0;
+}
+
+static avr_io_write_t spi_write_simavr; /* the SPI module's own SPDR write */
+
+static void spdr_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param) {
+    spi_write_simavr(avr, addr, v, param); /* SPIF cleared, SPDR kept, its 100 us armed */
+    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
+        if (t->param == param) { /* disarm it: the completion is ours */
+            avr_cycle_timer_cancel(avr, t->timer, param);
+            break;
+        }
+    }
+    static const uint8_t div[4] = {4, 16, 64, 128}; /* SPR1:0; SPI2X halves it */
+    const uint8_t *d = avr->data;
+    if (!(d[SPCR_ADDR] & 0x40u)) return; /* SPE off */
+    const avr_cycle_count_t cycles =
+        8u * (avr_cycle_count_t)(div[d[SPCR_ADDR] & 3u] >> (d[SPSR_ADDR] & 1u));
+    h.spi_miso = 0;
+    for (int i = 0; i < 2; ++i) {
+        if (h.ls[i].selected) h.spi_miso = ls_byte(i, v, avr->cycle + cycles);
+    }
+    avr_cycle_timer_register(avr, cycles, spi_done, NULL);
+}
+
 static void board_attach(void) {
+    h.spi_in = avr_io_getirq(h.avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
+    spi_write_simavr = h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c;
+    h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c = spdr_write;
+    for (int i = 0; i < 2; ++i) {
+        h.ls[i].selected = 0;
+        avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('L'), 3 + i),
+                                ls_cs_hook, (void *)(intptr_t)i);
+    }
     avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_STATUS),
                             twi_status_hook, NULL);
     h.mpu[0].addr7 = 0x68u;
@@ -318,6 +415,12 @@ static void print_stats(FILE *out, double sim_s, double wall_s, uint64_t slips, 
             (unsigned long long)h.rx_bytes, (unsigned long long)h.rx_dropped,
             (unsigned long long)h.tx_bytes, (unsigned long long)h.tx_dropped,
             (unsigned long long)h.twi_msgs);
+    fprintf(out,
+            ", \"ls7366r\": {\"loads\": [%llu, %llu], \"skew_cycles_max\": %llu, "
+            "\"skew_cycles_mean\": %.1f}",
+            (unsigned long long)h.ls[0].loads, (unsigned long long)h.ls[1].loads,
+            (unsigned long long)h.ls_skew_max,
+            h.ls_skew_n ? (double)h.ls_skew_sum / (double)h.ls_skew_n : 0.0);
     if (h.stats_addr && ram_le(LS_VERSION, 4) == 1u && (ram_le(LS_SEQ, 4) & 1u) == 0u) {
         fprintf(out, ", \"period_cycles\": %llu, \"overruns\": %llu, \"by_mode\": {",
                 (unsigned long long)ram_le(LS_PERIOD, 4), (unsigned long long)ram_le(LS_OVERRUNS, 4));
