@@ -76,7 +76,7 @@ void gw_core_host_byte(gw_core *g, uint8_t byte) {
 }
 
 /* fifo_loaded: +1 per ACK payload loaded, -1 per TX_DS (the PRX sets it when the rover's next
- * packet confirms the ACK payload that went with the previous ack: datasheet 7.4.1); TX_DS
+ * packet confirms the ACK payload that went with the previous ack: datasheet 7.4); TX_DS
  * flags merge when two confirmations fall between two polls, so FIFO_STATUS pins the count
  * at its ends (TX_EMPTY: 0, TX_FULL: 3). It only feeds queue_free_pct: loading itself asks
  * the chip (nrf24_write_ack_payload refuses on TX_FULL). */

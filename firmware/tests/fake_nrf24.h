@@ -10,7 +10,7 @@
  * The air, from the chip's side: fake_rx_arrives (a payload lands in the RX FIFO),
  * fake_tx_done (PTX: a packet acknowledged or given up) and fake_prx_packet (PRX: a packet
  * from the PTX, answered with the ACK payload at the TX FIFO's head, which leaves the FIFO
- * when the next packet confirms it: section 7.4.1, figure 12).
+ * when the next packet confirms it: section 7.4, the transactions with ACK payload).
  *
  * Include after <cmocka.h> and drv_nrf24.h. */
 #ifndef FAKE_NRF24_H
