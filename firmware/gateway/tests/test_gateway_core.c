@@ -229,7 +229,7 @@ static void test_queue_free_pct_follows_the_rovers_confirmations(void **state) {
     assert_int_equal(r.chip.tx_count, 2);
     fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len); /* carries the first */
     run_ms(&r, 1);
-    fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len); /* confirms it (TX_DS), carries the second */
+    fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len); /* confirms it, carries the second */
     run_ms(&r, 1);
     assert_int_equal(r.chip.tx_count, 1);
     gw_status s;
@@ -329,7 +329,9 @@ static void test_a_full_rx_fifo_counts_one_overflow_each_time_it_fills(void **st
     rig_up(&r);
     uint8_t tele[1] = {0}, ack[32], ack_len;
     for (int round = 0; round < 2; ++round) {
-        for (int k = 0; k < 3; ++k) assert_int_equal(fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len), 0);
+        for (int k = 0; k < 3; ++k) {
+            assert_int_equal(fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len), 0);
+        }
         assert_int_equal(fake_prx_packet(&r.chip, tele, 1, 1, ack, &ack_len), -1); /* unacked */
         run_ms(&r, 1); /* found full, drained */
         run_ms(&r, 1);
