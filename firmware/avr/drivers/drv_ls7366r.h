@@ -5,7 +5,7 @@
  * the pin-change decoder (drv_quad), whose 194-cycle handler tops out at ~82 500 edges/s for
  * both encoders (0.40 m/s of shell speed; the rover needs 206 000 edges/s per m/s).
  *
- * Datasheet: LSI/CSI LS7366R "32-bit quadrature counter with serial interface" (7366R-...).
+ * Datasheet: LSI/CSI LS7366R, "32-bit quadrature counter with serial interface".
  * SPI mode 0, MSB first, slave only. A transmission cycle starts with SS/ falling and ends
  * with SS/ rising; the first byte is always the instruction (IR), bytes 2..5 are data. The IR
  * byte (datasheet "IR" figure and table 1):
