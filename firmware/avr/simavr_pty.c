@@ -328,11 +328,11 @@ static void spdr_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p
 static void board_attach(void) {
     h.spi_in = avr_io_getirq(h.avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
     spi_write_simavr = h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c;
-    h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c = spdr_write;
-    for (int i = 0; i < 2; ++i) {
+    if (spi_write_simavr) h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c = spdr_write;
+    for (int i = 0; i < 2; ++i) { /* an MCU without port L (-m atmega328p) has no counters */
         h.ls[i].selected = 0;
-        avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('L'), 3 + i),
-                                ls_cs_hook, (void *)(intptr_t)i);
+        avr_irq_t *cs = avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('L'), 3 + i);
+        if (cs) avr_irq_register_notify(cs, ls_cs_hook, (void *)(intptr_t)i);
     }
     avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_STATUS),
                             twi_status_hook, NULL);
