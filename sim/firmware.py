@@ -17,7 +17,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 LIB_PATH = REPO / "firmware" / "build" / "host" / "librover_core.so"
-ABI_VERSION = 1  # RC_ABI_VERSION of the header these structs mirror
+ABI_VERSION = 2  # RC_ABI_VERSION of the header these structs mirror
 
 MODES = ("calibrating", "disarmed", "armed", "failsafe")
 
@@ -76,6 +76,7 @@ PARAM_NAMES = (
     "accel_ff_rad_per_mps2", "forward_cmd_max_rad", "speed_i_max_rad",
     "fwd_kp", "fwd_kd", "fwd_kv",
     "lat_kw1", "lat_ki", "lat_kw2", "lat_kw3", "lat_kr", "lat_kri", "lat_i_max_nm",
+    "pack_low_v", "pack_low_s",
 )  # fmt: skip
 
 

@@ -27,7 +27,7 @@
 extern "C" {
 #endif
 
-#define RC_ABI_VERSION 1u
+#define RC_ABI_VERSION 2u
 
 /* Operating modes (rc_outputs.mode). */
 enum rc_mode {
@@ -42,7 +42,8 @@ enum rc_command_status {
     RC_CMD_OK = 0,
     RC_CMD_NOT_FINITE = 1,    /* a NaN or infinite field */
     RC_CMD_OUT_OF_RANGE = 2,  /* speed or lateral reference beyond params limits */
-    RC_CMD_NOT_CALIBRATED = 3 /* arming asked for while the gyros are still calibrating */
+    RC_CMD_NOT_CALIBRATED = 3, /* arming asked for while the gyros are still calibrating */
+    RC_CMD_LOW_VOLTAGE = 4     /* arming asked for after the pack's low-voltage stop */
 };
 
 /* Raw samples of one control tick, exactly as the peripherals deliver them. */
@@ -137,6 +138,10 @@ typedef struct {
     float lat_kr;                  /* joint torque per rad/s of rate error, N m s/rad */
     float lat_kri;                 /* joint torque per rad of integrated rate error, N m/rad */
     float lat_i_max_nm;            /* inner integral limit, N m */
+    /* pack protection: below pack_low_v for pack_low_s the core brakes to a stop, disarms and
+     * refuses to arm until reset (latched: the pack recovers at rest, it is still empty) */
+    float pack_low_v;              /* pack voltage limit, V (0 = off); above the pack's cut-off */
+    float pack_low_s;              /* time below it before the stop, s (load sags are brief) */
 } rc_params;
 
 /* The whole state of the core. Opaque to callers; sizeof is part of the ABI. */
@@ -185,6 +190,11 @@ typedef struct {
     float lat_int;              /* rad s */
     float lat_rate_int;         /* N m */
     float forward_cmd;
+    /* pack protection */
+    float low_v_s;              /* time the pack has read below pack_low_v, s */
+    uint8_t low_voltage;        /* 1 once the low-voltage stop latched */
+    uint8_t adc_seen;           /* 1 once a pack reading arrived */
+    uint8_t pad3[2];
 } rc_ctx;
 
 /* Operator references and arm state, as the radio side (rover_link) hands them to the core. */

@@ -63,6 +63,11 @@ void rc_params_default(rc_params *p) {
     p->lat_kr = 15.0f;
     p->lat_kri = 0.0f;
     p->lat_i_max_nm = 5.0f;
+
+    /* 3.3 V per cell of the 8S pack: above its 3.2 V empty point (sim/battery.py), below the
+     * 3.55 V of the ground station's 10 % critical warning, so the operator hears first */
+    p->pack_low_v = 26.4f;
+    p->pack_low_s = 2.0f;
 }
 
 static int positive(float x) { return isfinite(x) && x > 0.0f; }
@@ -87,7 +92,7 @@ int rc_params_valid(const rc_params *p) {
     for (unsigned k = 0; k < sizeof must_be_positive / sizeof must_be_positive[0]; ++k) {
         if (!positive(must_be_positive[k])) return 0;
     }
-    return p->calibration_s >= 0.0f;
+    return p->calibration_s >= 0.0f && p->pack_low_v >= 0.0f && p->pack_low_s >= 0.0f;
 }
 
 int rc_init(rc_ctx *ctx, const rc_params *p) {
@@ -108,6 +113,8 @@ int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
         status = RC_CMD_OUT_OF_RANGE;
     } else if (cmd->arm && ctx->mode == RC_MODE_CALIBRATING) {
         status = RC_CMD_NOT_CALIBRATED;
+    } else if (cmd->arm && ctx->low_voltage) {
+        status = RC_CMD_LOW_VOLTAGE;
     }
     ctx->command_status = (uint8_t)status;
     if (status != RC_CMD_OK) return status;
@@ -127,6 +134,20 @@ int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
         rc_ctl_reset(ctx);
     }
     return status;
+}
+
+/* Pack protection: a reading below pack_low_v held for pack_low_s latches the low-voltage stop;
+ * an armed core then brakes as in failsafe and disarms once still. */
+static void pack_guard(rc_ctx *ctx, const rc_inputs *in, float dt) {
+    const rc_params *p = &ctx->p;
+    if (in->adc_fresh) ctx->adc_seen = 1;
+    if (p->pack_low_v <= 0.0f || !ctx->adc_seen || ctx->mode == RC_MODE_CALIBRATING) return;
+    ctx->low_v_s = ctx->pack_v < p->pack_low_v ? ctx->low_v_s + dt : 0.0f;
+    if (ctx->low_v_s >= p->pack_low_s) ctx->low_voltage = 1;
+    if (ctx->low_voltage && ctx->mode == RC_MODE_ARMED) {
+        ctx->mode = RC_MODE_FAILSAFE;
+        ctx->still_s = 0.0f;
+    }
 }
 
 static void fill_estimates(const rc_ctx *c, rc_outputs *out) {
@@ -168,6 +189,7 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
     }
 
     /* signed age: a command stamped a little after this tick's sample is fresh, not 71 min old */
+    pack_guard(ctx, in, dt);
     const float age_s = (float)(int32_t)(in->t_us - ctx->last_command_us) * 1e-6f;
     if (ctx->mode == RC_MODE_ARMED && ctx->have_command && age_s > p->failsafe_timeout_s) {
         ctx->mode = RC_MODE_FAILSAFE;

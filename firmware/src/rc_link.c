@@ -41,6 +41,7 @@ static const param_entry PARAMS[] = {
     P("FWD_KP", fwd_kp), P("FWD_KD", fwd_kd), P("FWD_KV", fwd_kv),
     P("LAT_KW1", lat_kw1), P("LAT_KI", lat_ki), P("LAT_KW2", lat_kw2), P("LAT_KW3", lat_kw3),
     P("LAT_KR", lat_kr), P("LAT_KRI", lat_kri), P("LAT_I_MAX", lat_i_max_nm),
+    P("PACK_LOW_V", pack_low_v), P("PACK_LOW_S", pack_low_s),
 };
 #undef P
 #undef R

@@ -472,6 +472,85 @@ static void test_command_stamped_after_the_tick_sample_is_fresh(void **state) {
     }
 }
 
+/* ---- pack low-voltage stop ------------------------------------------------------------- */
+
+/* ADC code of a pack voltage through the rig's divider (rounded down: reads at most v). */
+static uint16_t pack_code(const rig *r, double v) {
+    return (uint16_t)floor(v * r->p.pack_divider / r->p.adc_v_per_code);
+}
+
+/* Armed, commanded every tick (the link never times out), the pack reading v from now on;
+ * returns the ticks until the mode leaves ARMED (0 if it stays for max_ticks). */
+static int ticks_armed_at_pack_v(rig *r, double v, int max_ticks) {
+    r->in.adc_pack_v = pack_code(r, v);
+    for (int k = 1; k <= max_ticks; ++k) {
+        assert_int_equal(rig_command(r, 0.0f, 0.0f, 1), RC_CMD_OK);
+        rig_tick(r);
+        if (r->out.mode != RC_MODE_ARMED) return k;
+    }
+    return 0;
+}
+
+static void test_low_pack_voltage_held_brakes_disarms_and_refuses_arming(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    rig_arm(&r);
+    const int n_low = rig_ticks_for(&r, r.p.pack_low_s);
+    const int k = ticks_armed_at_pack_v(&r, r.p.pack_low_v - 0.3, n_low + 10);
+    /* the tick whose accumulated time reaches pack_low_s (float sums: within one tick) */
+    assert_true(k >= n_low - 1 && k <= n_low + 1);
+    assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    assert_true(r.ctx.low_voltage);
+    /* the operator keeps asking: refused, the core brakes and disarms once still */
+    int n = 0;
+    while (r.out.mode == RC_MODE_FAILSAFE) {
+        assert_int_equal(rig_command(&r, 1.0f, 0.0f, 1), RC_CMD_LOW_VOLTAGE);
+        rig_tick(&r);
+        assert_true(++n <= rig_ticks_for(&r, r.p.still_time_s) + 2);
+    }
+    assert_int_equal(r.out.mode, RC_MODE_DISARMED);
+    assert_motors_off(&r);
+    /* latched: a full pack reading again (at rest it recovers) does not allow arming */
+    r.in.adc_pack_v = pack_code(&r, r.p.pack_low_v + 2.0);
+    rig_run(&r, rig_ticks_for(&r, 2.0 * r.p.pack_low_s));
+    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 0), RC_CMD_OK);
+    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_LOW_VOLTAGE);
+    rig_tick(&r);
+    assert_int_equal(r.out.mode, RC_MODE_DISARMED);
+    assert_int_equal(r.out.command_status, RC_CMD_LOW_VOLTAGE);
+}
+
+static void test_brief_pack_sag_does_not_stop(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    rig_arm(&r);
+    const int n_low = rig_ticks_for(&r, r.p.pack_low_s);
+    for (int sag = 0; sag < 5; ++sag) { /* sags just shorter than pack_low_s, then recovery */
+        assert_int_equal(ticks_armed_at_pack_v(&r, r.p.pack_low_v - 1.0, n_low - 3), 0);
+        assert_int_equal(ticks_armed_at_pack_v(&r, r.p.pack_low_v + 0.5, 2), 0);
+    }
+    assert_false(r.ctx.low_voltage);
+}
+
+static void test_pack_low_v_zero_turns_the_stop_off(void **state) {
+    (void)state;
+    rc_params p;
+    rc_params_default(&p);
+    p.pack_low_v = 0.0f;
+    rig r;
+    rig_init(&r, &p);
+    rig_arm(&r);
+    assert_int_equal(ticks_armed_at_pack_v(&r, 1.0, rig_ticks_for(&r, 3.0 * p.pack_low_s)), 0);
+}
+
+static void test_pack_limit_rejects_negative_values(void **state) {
+    (void)state;
+    expect_rejected(offsetof(rc_params, pack_low_v), "pack_low_v", -1.0f);
+    expect_rejected(offsetof(rc_params, pack_low_s), "pack_low_s", -0.1f);
+}
+
 static void test_rc_sizeof_matches(void **state) {
     (void)state;
     assert_int_equal(rc_sizeof(0), sizeof(rc_ctx));
@@ -511,6 +590,10 @@ int main(void) {
         cmocka_unit_test(test_rc_init_rejects_any_non_finite_field),
         cmocka_unit_test(test_command_stamped_after_the_tick_sample_is_fresh),
         cmocka_unit_test(test_rc_sizeof_matches),
+        cmocka_unit_test(test_low_pack_voltage_held_brakes_disarms_and_refuses_arming),
+        cmocka_unit_test(test_brief_pack_sag_does_not_stop),
+        cmocka_unit_test(test_pack_low_v_zero_turns_the_stop_off),
+        cmocka_unit_test(test_pack_limit_rejects_negative_values),
     };
     return cmocka_run_group_tests_name("modes", tests, NULL, NULL);
 }
