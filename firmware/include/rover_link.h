@@ -11,6 +11,15 @@
  * control tick to collect what is due (it stops at the buffer's capacity; what did not fit is
  * sent on a later tick). No globals: the MAVLink parser and sequence state live in rc_link
  * (the generated library's *_status functions, never its channel tables).
+ *
+ * MAVLink v2 signing (SIGNING.md): off after rc_link_init. rc_link_signing_set turns it on
+ * with a 32-byte secret key; from then on every frame received must carry a valid signature
+ * (SHA-256 of key + header + payload + CRC + link id + timestamp, first 6 bytes) with a
+ * timestamp newer than the last one accepted from its (sysid, compid, link id) stream, or it is
+ * dropped unread and counted by reason (sign_unsigned, sign_bad, sign_replay); nothing passes
+ * unsigned, HEARTBEAT included. Every frame sent is signed too. The counters go out in
+ * SYS_STATUS errors_count1..3. The check is rc_link's own (the library's parse-time check and
+ * signing code stay compiled out on the AVR, mavlink_avr.h), so host and Mega behave alike.
  */
 #ifndef ROVER_LINK_H
 #define ROVER_LINK_H
@@ -25,6 +34,43 @@ extern "C" {
 #endif
 
 #define RC_LINK_STREAM_COUNT 10
+#define RC_LINK_SIGN_STREAMS 4  /* remote (sysid, compid, link id) streams remembered */
+#define RC_LINK_KEY_LEN 32
+/* A new stream is taken if its timestamp is at most this far behind ours (the MAVLink
+ * spec's one minute), in 10 us units. */
+#define RC_LINK_SIGN_NEW_STREAM_LIMIT 6000000u
+
+/* Why rc_link_signing_check refused a frame (0: accepted). */
+enum rc_link_sign_result {
+    RC_SIGN_OK = 0,
+    RC_SIGN_UNSIGNED = 1, /* no signature block */
+    RC_SIGN_BAD = 2,      /* signature does not match our key */
+    RC_SIGN_REPLAY = 3    /* timestamp not newer than the stream's last, a new stream too far
+                             behind, or no room for a new stream */
+};
+
+/* Indexes of rc_link_counter. */
+enum rc_link_counter_id {
+    RC_LINK_FRAMES_OK, RC_LINK_FRAMES_BAD, RC_LINK_FRAMES_IGNORED, RC_LINK_SIGN_UNSIGNED,
+    RC_LINK_SIGN_BAD, RC_LINK_SIGN_REPLAY, RC_LINK_COUNTER_COUNT
+};
+
+typedef struct {
+    uint64_t timestamp;         /* last accepted timestamp, 10 us units since 2015-01-01 */
+    uint8_t sysid, compid, link_id, used;
+    uint8_t pad[4];
+} rc_link_sign_stream;
+
+typedef struct {
+    uint8_t key[RC_LINK_KEY_LEN];
+    uint64_t timestamp;         /* ours: 10 us units since 2015-01-01 UTC, never goes back */
+    uint32_t clock_us;          /* now_us at which `timestamp` was last advanced */
+    uint8_t enabled;
+    uint8_t link_id;            /* written into every signature we send */
+    uint8_t clock_set;          /* clock_us is valid */
+    uint8_t pad;
+    rc_link_sign_stream stream[RC_LINK_SIGN_STREAMS];
+} rc_link_signing;
 
 typedef struct {
     mavlink_message_t rx_msg;   /* frame being parsed */
@@ -49,6 +95,10 @@ typedef struct {
     uint32_t frames_bad;        /* CRC failures and bad frames */
     uint32_t frames_ignored;    /* good frames not addressed to us or not understood */
     uint32_t tx_deferred;       /* stream frames that found no room and waited */
+    uint32_t sign_unsigned;     /* signing on: frames dropped for carrying no signature */
+    uint32_t sign_bad;          /* ... for a signature not made with our key */
+    uint32_t sign_replay;       /* ... for an old or repeated timestamp (RC_SIGN_REPLAY) */
+    rc_link_signing signing;
     float charge_mah;           /* pack charge drawn since boot, mAh (BATTERY_STATUS) */
     float heading_rad;          /* integrated yaw (ATTITUDE; drifts, no magnetometer) */
     float shell_angle_rad;      /* integrated shell spin about the shaft (ATTITUDE pitch) */
@@ -72,6 +122,25 @@ uint16_t rc_link_tx(rc_link *link, const rc_ctx *core, const rc_inputs *in, cons
  * NUL-terminated) and value of entry i; returns 0 for i out of range. */
 uint16_t rc_link_param_count(void);
 int rc_link_param_get(const rc_ctx *core, uint16_t i, char name[16], float *value);
+
+/* Turn signing on with a 32-byte secret key, our link id and our starting timestamp (10 us
+ * units since 2015-01-01 00:00 UTC: the one saved at the last shutdown, or a clock's; 0 with
+ * none, the first accepted frame then sets it). Forgets the remote streams. */
+void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint8_t link_id,
+                         uint64_t timestamp);
+
+/* Turn signing off (frames are taken unchecked and sent unsigned again); wipes the key. */
+void rc_link_signing_off(rc_link *link);
+
+/* Our signing timestamp at now_us (10 us units since 2015-01-01), e.g. to save at shutdown. */
+uint64_t rc_link_signing_timestamp(rc_link *link, uint32_t now_us);
+
+/* Whether frame m (as parsed, signature block included) passes the signing rules at now_us
+ * (RC_SIGN_OK, which also records its timestamp), or why not. With signing off: RC_SIGN_OK. */
+int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t now_us);
+
+/* Counter `which` (enum rc_link_counter_id); 0 for an unknown index. */
+uint32_t rc_link_counter(const rc_link *link, int which);
 
 /* sizeof(rc_link), for loaders that treat it as opaque. */
 uint32_t rc_link_sizeof(void);

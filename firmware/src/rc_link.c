@@ -67,6 +67,123 @@ static int param_find(const char id[16]) {
 
 uint32_t rc_link_sizeof(void) { return (uint32_t)sizeof(rc_link); }
 
+/* --- MAVLink v2 signing (SIGNING.md) ---------------------------------------------------- */
+
+/* Move our timestamp on with the clock: one unit per 10 us elapsed since the last call. */
+static void sign_clock(rc_link_signing *s, uint32_t now_us) {
+    if (!s->clock_set) {
+        s->clock_set = 1;
+        s->clock_us = now_us;
+        return;
+    }
+    const uint32_t units = (uint32_t)(now_us - s->clock_us) / 10u;
+    s->timestamp += units;
+    s->clock_us += units * 10u;
+}
+
+/* First 6 bytes of SHA-256(key + header (10 bytes from the STX) + payload + CRC + link id +
+ * timestamp): the signature of the MAVLink v2 signing spec. */
+static void signature_of(const rc_link_signing *s, const mavlink_message_t *m, uint8_t out[6]) {
+    mavlink_sha256_ctx ctx;
+    mavlink_sha256_init(&ctx);
+    mavlink_sha256_update(&ctx, s->key, RC_LINK_KEY_LEN);
+    mavlink_sha256_update(&ctx, &m->magic, MAVLINK_NUM_HEADER_BYTES);
+    mavlink_sha256_update(&ctx, _MAV_PAYLOAD(m), m->len);
+    mavlink_sha256_update(&ctx, m->ck, 2);
+    mavlink_sha256_update(&ctx, m->signature, 7);
+    mavlink_sha256_final_48(&ctx, out);
+}
+
+static uint64_t sig_timestamp(const uint8_t *p) {
+    uint64_t t = 0;
+    for (int k = 5; k >= 0; --k) t = (t << 8) | p[k];
+    return t;
+}
+
+void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint8_t link_id,
+                         uint64_t timestamp) {
+    rc_link_signing *s = &link->signing;
+    memset(s, 0, sizeof *s);
+    memcpy(s->key, key, RC_LINK_KEY_LEN);
+    s->link_id = link_id;
+    s->timestamp = timestamp;
+    s->enabled = 1;
+}
+
+void rc_link_signing_off(rc_link *link) { memset(&link->signing, 0, sizeof link->signing); }
+
+uint64_t rc_link_signing_timestamp(rc_link *link, uint32_t now_us) {
+    sign_clock(&link->signing, now_us);
+    return link->signing.timestamp;
+}
+
+int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t now_us) {
+    rc_link_signing *s = &link->signing;
+    if (!s->enabled) return RC_SIGN_OK;
+    if (!(m->incompat_flags & MAVLINK_IFLAG_SIGNED)) return RC_SIGN_UNSIGNED;
+    uint8_t sig[6];
+    signature_of(s, m, sig);
+    /* the whole comparison, not memcmp's early exit: no timing hint about the first bytes */
+    uint8_t diff = 0;
+    for (int k = 0; k < 6; ++k) diff |= (uint8_t)(sig[k] ^ m->signature[7 + k]);
+    if (diff) return RC_SIGN_BAD;
+    /* only a frame made with our key gets this far, so a stranger cannot fill the table or
+     * push a stream's timestamp */
+    sign_clock(s, now_us);
+    const uint64_t t = sig_timestamp(&m->signature[1]);
+    const uint8_t link_id = m->signature[0];
+    rc_link_sign_stream *free_slot = NULL, *st = NULL;
+    for (int k = 0; k < RC_LINK_SIGN_STREAMS; ++k) {
+        rc_link_sign_stream *e = &s->stream[k];
+        if (!e->used) {
+            if (!free_slot) free_slot = e;
+        } else if (e->sysid == m->sysid && e->compid == m->compid && e->link_id == link_id) {
+            st = e;
+        }
+    }
+    if (st) {
+        if (t <= st->timestamp) return RC_SIGN_REPLAY;
+    } else {
+        if (!free_slot || t + RC_LINK_SIGN_NEW_STREAM_LIMIT < s->timestamp) return RC_SIGN_REPLAY;
+        st = free_slot;
+        st->used = 1;
+        st->sysid = m->sysid;
+        st->compid = m->compid;
+        st->link_id = link_id;
+    }
+    st->timestamp = t;
+    if (t > s->timestamp) s->timestamp = t; /* ours never falls behind a trusted sender's */
+    return RC_SIGN_OK;
+}
+
+void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us) {
+    rc_link_signing *s = &link->signing;
+    sign_clock(s, now_us);
+    m->incompat_flags |= MAVLINK_IFLAG_SIGNED;
+    uint16_t crc = crc_calculate(&m->len, MAVLINK_NUM_HEADER_BYTES - 1u);
+    crc_accumulate_buffer(&crc, _MAV_PAYLOAD(m), m->len);
+    crc_accumulate(mavlink_get_crc_extra(m), &crc);
+    m->checksum = crc;
+    m->ck[0] = (uint8_t)(crc & 0xFFu);
+    m->ck[1] = (uint8_t)(crc >> 8);
+    m->signature[0] = s->link_id;
+    for (int k = 0; k < 6; ++k) m->signature[1 + k] = (uint8_t)(s->timestamp >> (8 * k));
+    s->timestamp++; /* a fresh timestamp for every frame, as the spec asks */
+    signature_of(s, m, &m->signature[7]);
+}
+
+uint32_t rc_link_counter(const rc_link *link, int which) {
+    switch (which) {
+    case RC_LINK_FRAMES_OK: return link->frames_ok;
+    case RC_LINK_FRAMES_BAD: return link->frames_bad;
+    case RC_LINK_FRAMES_IGNORED: return link->frames_ignored;
+    case RC_LINK_SIGN_UNSIGNED: return link->sign_unsigned;
+    case RC_LINK_SIGN_BAD: return link->sign_bad;
+    case RC_LINK_SIGN_REPLAY: return link->sign_replay;
+    default: return 0;
+    }
+}
+
 void rc_link_init(rc_link *link, uint8_t system_id, uint8_t component_id) {
     memset(link, 0, sizeof *link);
     link->system_id = system_id;
@@ -200,7 +317,12 @@ void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, ui
                                                     &frame, &frame_status);
         if (r == MAVLINK_FRAMING_OK) {
             link->frames_ok++;
-            on_frame(link, core, &frame, now_us);
+            switch (rc_link_signing_check(link, &frame, now_us)) {
+            case RC_SIGN_OK: on_frame(link, core, &frame, now_us); break;
+            case RC_SIGN_UNSIGNED: link->sign_unsigned++; break;
+            case RC_SIGN_BAD: link->sign_bad++; break;
+            default: link->sign_replay++; break;
+            }
         } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
             link->frames_bad++;
         }

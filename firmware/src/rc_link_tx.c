@@ -9,20 +9,25 @@
 typedef struct {
     uint8_t *buf;
     uint16_t cap, used;
+    uint16_t extra;  /* signature bytes per frame: 13 with signing on, else 0 */
+    uint32_t now_us;
 } tx_buffer;
 
 /* Whether a frame with up to payload_len bytes of payload fits: checked before packing, so a
  * frame that must wait costs nothing and takes no sequence number. */
 static int room(const tx_buffer *tx, uint16_t payload_len) {
-    return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + payload_len <= tx->cap;
+    return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + tx->extra + payload_len <=
+           tx->cap;
 }
 
 /* Append the packed msg; room() has been checked for its message, so it fits. */
-static int put(rc_link *link, tx_buffer *tx, const mavlink_message_t *msg) {
-    (void)link;
+static int put(rc_link *link, tx_buffer *tx, mavlink_message_t *msg) {
+    if (link->signing.enabled) rc_link_sign_msg(link, msg, tx->now_us);
     tx->used = (uint16_t)(tx->used + mavlink_msg_to_send_buffer(tx->buf + tx->used, msg));
     return 1;
 }
+
+static uint16_t sat16(uint32_t n) { return (uint16_t)(n > 65535u ? 65535u : n); }
 
 static int16_t centi(float x) { return (int16_t)lrintf(rc_clampf(x * 100.0f, -32767.0f, 32767.0f)); }
 
@@ -69,7 +74,11 @@ static int send_sys_status(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
     s.battery_remaining = -1; /* the ground station's battery estimator knows the pack */
     const uint32_t total = l->frames_ok + l->frames_bad;
     s.drop_rate_comm = total ? (uint16_t)((uint64_t)l->frames_bad * 10000u / total) : 0u;
-    s.errors_comm = (uint16_t)(l->frames_bad > 65535u ? 65535u : l->frames_bad);
+    s.errors_comm = sat16(l->frames_bad);
+    /* signing on: frames dropped unsigned, badly signed, replayed (SIGNING.md) */
+    s.errors_count1 = sat16(l->sign_unsigned);
+    s.errors_count2 = sat16(l->sign_bad);
+    s.errors_count3 = sat16(l->sign_replay);
     mavlink_message_t m;
     mavlink_msg_sys_status_encode_status(l->system_id, l->component_id, &l->tx_status, &m, &s);
     return put(l, tx, &m);
@@ -216,7 +225,7 @@ static int send_ack(rc_link *l, tx_buffer *tx) {
 
 uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_outputs *o,
                     uint8_t *buf, uint16_t cap, uint32_t now_us) {
-    tx_buffer tx = {buf, cap, 0};
+    tx_buffer tx = {buf, cap, 0, l->signing.enabled ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u, now_us};
     const float dt = l->tx_started ? (float)(uint32_t)(now_us - l->last_tx_us) * 1e-6f : 0.0f;
     if (!l->tx_started) {
         /* stagger the streams (stream s first due s x 13 ms later, within its period), so
