@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from bridge.core import Bridge
+from bridge.endpoint import ACCEPTED_FORMS
 from bridge.session import free_loopback_ports as free_ports
 from protocol.codec import dialect
 from sim.scenario import load_scenario
@@ -178,7 +179,7 @@ def test_the_endpoint_switches_live_and_bad_switches_change_nothing(net, scenari
     assert net.twin.link.samples_up == before, "the first twin still got commands"
     # bad switches: one line each, nothing changes
     for bad, needle in [
-        ("nonsense", "accepted: twin[:ROVER], serial:PORT[@BAUD], replay:FILE.tlog[@SPEED]"),
+        ("nonsense", f"accepted: {ACCEPTED_FORMS}"),
         ("serial:/dev/spherebench-no-such-port", "spherebench-no-such-port"),
         ("twin:bad/name", "accepted"),
     ]:

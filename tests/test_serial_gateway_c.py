@@ -1,6 +1,6 @@
-"""The gateway sketch's framing in C (firmware/gateway/gateway_framing.c) against the Python
-one (bridge.gateway_framing), byte for byte, built for the host; and the sketch itself built
-for the ATmega328P against the stand-in Arduino/RF24 headers."""
+"""The gateway firmware's framing in C (firmware/gateway/gateway_framing.c) against the Python
+one (bridge.gateway_framing), byte for byte, built for the host; and the firmware itself built
+for the ATmega328P (a .hex on the rover's own drivers)."""
 
 from __future__ import annotations
 
@@ -170,14 +170,16 @@ def test_c_and_python_decoders_agree_on_any_stream_frame_for_frame_and_reason_fo
         assert c_bad == py_bad
 
 
-@pytest.mark.skipif(shutil.which("avr-g++") is None, reason="no AVR toolchain (make test-deps)")
-def test_the_gateway_sketch_builds_for_the_nano_and_fits(tmp_path):
-    shutil.copytree(GATEWAY, tmp_path / "gateway", ignore=shutil.ignore_patterns("build"))
+def test_the_gateway_firmware_builds_a_hex_for_the_nano_and_fits(tmp_path):
+    fw = tmp_path / "firmware"
+    shutil.copytree(GATEWAY, fw / "gateway", ignore=shutil.ignore_patterns("build"))
+    shutil.copytree(GATEWAY.parent / "avr" / "drivers", fw / "avr" / "drivers")
     out = subprocess.run(
-        ["make", "-C", str(tmp_path / "gateway"), "avr"],
+        ["make", "-C", str(fw / "gateway"), "avr"],
         check=True, capture_output=True, text=True,
     ).stdout  # fmt: skip
     flash = int(re.search(r"Program:\s+(\d+) bytes", out).group(1))
     ram = int(re.search(r"Data:\s+(\d+) bytes", out).group(1))
     assert flash < 32 * 1024 - 2048  # ATmega328P minus the bootloader
-    assert ram < 1024  # half the Nano's 2 KB: the rest for the Arduino core and the stack
+    assert ram < 1024  # half the Nano's 2 KB: the rest for the stack
+    assert (fw / "gateway" / "build" / "gateway.hex").read_text().startswith(":")

@@ -8,8 +8,8 @@
 #                   its UART in the bridge's framing, takes host frames
 #   make host       build/libgateway_framing.so: the framing alone, for a host cross-check
 #   make avr GW_BAUD=500000   the serial line at 500 kbaud (serial:PORT@500000 on the host)
-# drivers/ is a link to ../avr/drivers (the rover's drivers), so this directory also builds
-# when copied on its own (tests/test_serial_gateway_c.py builds a copy).
+# The rover's drivers come from ../avr/drivers (tests/test_serial_gateway_c.py builds a copy of
+# firmware/gateway and firmware/avr/drivers in the same layout).
 #
 # Budgets: flash 30720 bytes, the 32 KB less the 2 KB boot section the old Nano bootloader
 # takes (Optiboot on the Uno and new Nanos takes 512 B). Static RAM (.data + .bss) 1024 bytes,
@@ -24,7 +24,7 @@ GW_BAUD ?= 115200
 FLASH_BUDGET := 30720
 RAM_BUDGET := 1024
 WARN := -Wall -Wextra -Werror
-DRV := drivers
+DRV := ../avr/drivers
 AVR_CFLAGS := -mmcu=$(AVR_MCU) -Os -std=c99 -pedantic $(WARN) -I. -I$(DRV) \
 	-DF_CPU=$(AVR_F_CPU)UL -DGW_BAUD=$(GW_BAUD)UL -ffunction-sections -fdata-sections
 AVR_SRC := gateway.c gateway_core.c gateway_framing.c gw_uart_avr.c \
