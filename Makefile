@@ -158,3 +158,4 @@ avr-bench: test-deps
 clean:
 	rm -rf out build .pytest_cache .ruff_cache
 	$(MAKE) --no-print-directory -C firmware clean
+	$(MAKE) --no-print-directory -C firmware/gateway clean

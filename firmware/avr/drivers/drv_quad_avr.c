@@ -1,5 +1,7 @@
 /* HEDL encoders on PCINT16..19 (ATmega2560 datasheet 2549Q section 15.2.7). */
-#ifdef __AVR__
+#if defined(__AVR__) && (defined(RC_ENCODERS_PCINT) || defined(DRV_EXAMPLE_MAIN))
+/* Only in the images that decode the encoders by pin change: its PCINT2 handler would be linked
+ * (vectors are never garbage-collected) into the LS7366R flight image otherwise. */
 
 #include "drv_quad_avr.h"
 
@@ -49,4 +51,4 @@ void quad_avr_errors(uint16_t errors[2]) {
 
 #else
 typedef int drv_quad_avr_host_unit; /* ISO C: a translation unit must declare something */
-#endif /* __AVR__ */
+#endif /* __AVR__ and a pin-change image */
