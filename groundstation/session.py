@@ -31,6 +31,12 @@ Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
   numbers, judged once 20 frames are expected);
 - ``connected`` otherwise.
 
+Signing (``signing_key``, SIGNING.md): every frame sent is signed with the key (link id
+``signing_link_id``; the timestamp starts at ``signing_timestamp``, 10 µs units since
+2015-01-01 UTC read from the wall clock by the caller, and runs on with ``now_s``), and only
+rover frames signed with it and fresh count; the others (a fake rover, a replay, an unsigned
+sender) are dropped and counted by reason, with a warning event the first time of each reason.
+
 The rover's HEARTBEAT carries its firmware mode in ``custom_mode`` (SB_FIRMWARE_MODE:
 calibrating, disarmed, armed, failsafe) and MAV_MODE_FLAG_SAFETY_ARMED in ``base_mode`` while
 armed or in failsafe.
@@ -54,6 +60,7 @@ from protocol.codec import (
     dialect,
     manual_control_from,
 )
+from protocol.signing import REJECT_REASONS, TIMESTAMP_UNITS_PER_S
 
 HEARTBEAT_PERIOD_S = 1.0
 MANUAL_PERIOD_S = 0.04
@@ -155,6 +162,9 @@ class GcsSession:
         manual_period_s: float = MANUAL_PERIOD_S,
         command_retry_s: float = COMMAND_RETRY_S,
         command_tries: int = COMMAND_TRIES,
+        signing_key: bytes | None = None,
+        signing_link_id: int = 0,
+        signing_timestamp: int = 0,
     ) -> None:
         if not (math.isfinite(lateral_limit_rad) and lateral_limit_rad > 0.0):
             raise ValueError(f"lateral_limit_rad must be finite and > 0, got {lateral_limit_rad}")
@@ -167,6 +177,10 @@ class GcsSession:
         self.command_retry_s = command_retry_s
         self.command_tries = command_tries
         self.codec = MavCodec(system_id, component_id)
+        if signing_key is not None:
+            self.codec.enable_signing(signing_key, signing_link_id, signing_timestamp)
+        self._sign_t0: tuple[float, int] | None = None  # (first tick's now_s, its timestamp)
+        self._rejects_seen = dict.fromkeys(REJECT_REASONS, 0)
         self._events: list[SessionEvent] = []
         self._hb_k = 0
         self._hb_t0: float | None = None
@@ -203,6 +217,7 @@ class GcsSession:
         if inp is None:
             inp = _NEUTRAL
         out = bytearray()
+        self._signing_clock(now_s)
         self._update_link(now_s)
         if self._hb_t0 is None:
             self._hb_t0 = now_s
@@ -220,6 +235,15 @@ class GcsSession:
         else:
             self._manual_t0 = None
         return bytes(out)
+
+    def _signing_clock(self, now_s: float) -> None:
+        state = self.codec.signing
+        if state is None:
+            return
+        if self._sign_t0 is None:
+            self._sign_t0 = (now_s, state.timestamp)
+        t0, ts0 = self._sign_t0
+        state.advance(ts0 + math.floor((now_s - t0) * TIMESTAMP_UNITS_PER_S))
 
     def _edges(self, now_s: float, inp: OperatorInput) -> None:
         if inp.estop:
@@ -304,9 +328,22 @@ class GcsSession:
     def feed(self, data: bytes, now_s: float) -> list[Message]:
         """Decode downlink bytes (any chunking) and hand every message to on_message."""
         msgs = self.codec.feed(data)
+        if self.codec.signing is not None:
+            self._signing_events(now_s)
         for msg in msgs:
             self.on_message(msg, now_s)
         return msgs
+
+    def _signing_events(self, now_s: float) -> None:
+        why = {
+            "unsigned": "unsigned (a sender without signing, or signing off on the rover)",
+            "bad_signature": "signed with another key (a stranger, or the wrong key file)",
+            "replay": "old or repeated signing timestamp (a replay)",
+        }
+        for reason, n in self.codec.signature_rejects.items():
+            if n and not self._rejects_seen[reason]:
+                self._event(now_s, "warning", f"downlink frames rejected: {why[reason]}")
+            self._rejects_seen[reason] = n
 
     def on_message(self, msg: Message, now_s: float) -> None:
         """One decoded downlink message received at ``now_s``."""
@@ -462,7 +499,12 @@ class GcsSession:
             "commands_sent": self.commands_sent,
             "pending_command": None if self._command is None else self._command.kind,
             "estop_latched": self._estop_latched,
-        }
+        } | ({} if self.codec.signing is None else {"signature_rejected": self.signature_rejected})
+
+    @property
+    def signature_rejected(self) -> dict[str, int]:
+        """Downlink frames signing refused, by reason (all 0 with signing off)."""
+        return self.codec.signature_rejects
 
     def status_line(self, now_s: float) -> str:
         """One line for the screen: "link connected | rover armed | loss 0% | heartbeat 0.3 s

@@ -19,6 +19,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from protocol import signing as _signing
+
 try:
     from protocol._generated import spherebench as dialect
 except ModuleNotFoundError as exc:  # pragma: no cover - only on a tree never built
@@ -59,9 +61,9 @@ MANUAL_AXIS_INVALID = 0x7FFF
 class CodecStats:
     """What a MavCodec has seen since it was made.
 
-    Every byte fed is in exactly one of: a delivered frame (`frame_bytes`), `garbage_bytes`, or
-    `pending` (an incomplete frame waiting for more bytes), so
-    ``bytes_in == frame_bytes + garbage_bytes + pending``.
+    Every byte fed is in exactly one of: a delivered frame (`frame_bytes`), a frame refused by
+    signing (`rejected_bytes`), `garbage_bytes`, or `pending` (an incomplete frame waiting for
+    more bytes), so ``bytes_in == frame_bytes + rejected_bytes + garbage_bytes + pending``.
     """
 
     bytes_in: int
@@ -80,6 +82,14 @@ class CodecStats:
     rejected candidate (bad CRC, unknown id, unknown incompat flag)."""
     pending: int
     """Bytes buffered: the start of a frame not complete yet (< MAX_FRAME_LEN)."""
+    rejected_bytes: int = 0
+    """Bytes of well-formed frames (CRC correct) that signing refused."""
+    unsigned: int = 0
+    """Signing on: frames refused for carrying no signature."""
+    bad_signature: int = 0
+    """Signing on: frames refused for a signature not made with our key."""
+    replay: int = 0
+    """Signing on: frames refused for an old or repeated timestamp (protocol.signing)."""
 
 
 class MavCodec:
@@ -89,8 +99,13 @@ class MavCodec:
     0..255 and wrapping. feed() takes bytes as they arrive, in pieces of any size, and returns
     the complete, checked messages; it never raises on bad input. After a rejected candidate
     frame it drops only the STX byte and searches again from the next byte, so a good frame
-    right behind garbage or a truncated frame is still found. Signed frames (incompat flag 0x01)
-    are delivered with their signature unchecked: the bench does not sign.
+    right behind garbage or a truncated frame is still found.
+
+    Signing (enable_signing, SIGNING.md) off: signed frames (incompat flag 0x01) are delivered
+    with their signature unchecked and encode() does not sign. On: encode() signs every frame
+    (pymavlink's signer) and feed() delivers only frames signed with our key whose timestamp is
+    newer than their stream's last (protocol.signing.SigningState); the others are dropped
+    whole and counted by reason.
     """
 
     def __init__(
@@ -106,6 +121,35 @@ class MavCodec:
         self._bad_crc = 0
         self._unknown_msgid = 0
         self._garbage_bytes = 0
+        self._signing: _signing.SigningState | None = None
+        self._signer: dialect.MAVLink | None = None
+        self._rejected_bytes = 0
+        self._rejects = dict.fromkeys(_signing.REJECT_REASONS, 0)
+
+    def enable_signing(self, key: bytes, link_id: int = 0, timestamp: int = 0) -> None:
+        """Sign everything encoded from now on with ``key`` (32 bytes) and ``link_id``, starting at
+        ``timestamp`` (10 µs units since 2015-01-01 UTC, protocol.signing.timestamp_at), and
+        accept only frames signed with it. Raises SigningKeyError for a bad key or value."""
+        state = _signing.SigningState(key, link_id, timestamp)
+        signer = dialect.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        signer.signing.secret_key = state.key
+        signer.signing.link_id = link_id
+        signer.signing.sign_outgoing = True
+        self._signing, self._signer = state, signer
+
+    def disable_signing(self) -> None:
+        """Back to unsigned frames out and unchecked frames in."""
+        self._signing = self._signer = None
+
+    @property
+    def signing(self) -> _signing.SigningState | None:
+        """The signing state (key, link id, our timestamp, streams), None while signing is off."""
+        return self._signing
+
+    @property
+    def signature_rejects(self) -> dict[str, int]:
+        """Frames refused by signing so far, by reason (protocol.signing.REJECT_REASONS)."""
+        return dict(self._rejects)
 
     @property
     def system_id(self) -> int:
@@ -131,10 +175,17 @@ class MavCodec:
     def encode(self, msg: Message) -> bytes:
         """One MAVLink v2 frame of `msg` (payload zero-truncated, CRC with CRC-extra, unsigned);
         advances the sequence number. Raises ValueError when a field does not fit its type."""
+        mav = self._mav
+        if self._signer is not None and self._signing is not None:
+            mav = self._signer
+            mav.seq = self._mav.seq
+            mav.signing.timestamp = self._signing.timestamp
         try:
-            frame = msg.pack(self._mav)
+            frame = msg.pack(mav)
         except (struct.error, TypeError) as exc:
             raise ValueError(f"{msg.get_type()}: a field does not fit its type: {exc}") from exc
+        if self._signing is not None:
+            self._signing.advance(mav.signing.timestamp)  # one fresh timestamp per frame
         self._mav.seq = (self._mav.seq + 1) % 256
         return frame
 
@@ -173,7 +224,19 @@ class MavCodec:
                 frame_len += SIGNATURE_LEN
             if n - pos < frame_len:
                 break
-            msg = self._check_and_decode(buf, pos, plen, frame_len, msg_cls)
+            if not self._crc_ok(buf, pos, plen, msg_cls):
+                self._bad_crc += 1
+                self._reject_stx()
+                pos += 1
+                continue
+            if self._signing is not None:
+                verdict = self._signing.check(memoryview(buf)[pos : pos + frame_len])
+                if verdict != _signing.OK:
+                    self._rejects[verdict] += 1
+                    self._rejected_bytes += frame_len
+                    pos += frame_len
+                    continue
+            msg = self._decode(buf, pos, frame_len)
             if msg is None:
                 self._bad_crc += 1
                 self._reject_stx()
@@ -189,14 +252,14 @@ class MavCodec:
     def _reject_stx(self) -> None:
         self._garbage_bytes += 1
 
-    def _check_and_decode(
-        self, buf: bytearray, pos: int, plen: int, frame_len: int, msg_cls: type[Message]
-    ) -> Message | None:
+    @staticmethod
+    def _crc_ok(buf: bytearray, pos: int, plen: int, msg_cls: type[Message]) -> bool:
         crc_end = pos + HEADER_LEN + plen
         crc = dialect.x25crc(buf[pos + 1 : crc_end])
         crc.accumulate(bytes((msg_cls.crc_extra,)))
-        if crc.crc != buf[crc_end] | buf[crc_end + 1] << 8:
-            return None
+        return bool(crc.crc == buf[crc_end] | buf[crc_end + 1] << 8)
+
+    def _decode(self, buf: bytearray, pos: int, frame_len: int) -> Message | None:
         try:
             return self._mav.decode(buf[pos : pos + frame_len])
         except dialect.MAVError:
@@ -219,6 +282,10 @@ class MavCodec:
             unknown_msgid=self._unknown_msgid,
             garbage_bytes=self._garbage_bytes,
             pending=len(self._buf),
+            rejected_bytes=self._rejected_bytes,
+            unsigned=self._rejects[_signing.UNSIGNED],
+            bad_signature=self._rejects[_signing.BAD_SIGNATURE],
+            replay=self._rejects[_signing.REPLAY],
         )
 
     @property

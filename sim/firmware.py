@@ -132,6 +132,21 @@ def load_library(path: Path = LIB_PATH) -> ctypes.CDLL:
     lib.rc_link_tx.restype = ctypes.c_uint16
     lib.rc_tick.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     lib.rc_tick.restype = None
+    if not hasattr(lib, "rc_link_signing_set"):
+        raise FirmwareError(f"{path} predates MAVLink signing: run `make firmware`")
+    lib.rc_link_signing_set.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_char_p,
+        ctypes.c_uint8,
+        ctypes.c_uint64,
+    ]
+    lib.rc_link_signing_set.restype = None
+    lib.rc_link_signing_off.argtypes = [ctypes.c_void_p]
+    lib.rc_link_signing_off.restype = None
+    lib.rc_link_signing_timestamp.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
+    lib.rc_link_signing_timestamp.restype = ctypes.c_uint64
+    lib.rc_link_counter.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.rc_link_counter.restype = ctypes.c_uint32
     _libs[path] = lib
     return lib
 
@@ -142,6 +157,12 @@ def default_params() -> dict[str, float]:
     p = RcParams()
     lib.rc_params_default(ctypes.byref(p))
     return {name: float(getattr(p, name)) for name in PARAM_NAMES}
+
+
+LINK_COUNTERS = (
+    "frames_ok", "frames_bad", "frames_ignored", "sign_unsigned", "sign_bad", "sign_replay",
+)  # fmt: skip
+"""rc_link's counters in enum rc_link_counter_id order (firmware/include/rover_link.h)."""
 
 
 class FirmwareCore:
@@ -224,6 +245,34 @@ class FirmwareCore:
         """Run one control tick on the inputs already written into the views."""
         self.inputs.adc_fresh = 1 if adc_fresh else 0
         self._lib.rc_tick(self._p_ctx, self._p_in, self._p_out)
+
+    def enable_signing(self, key: bytes, link_id: int = 0, timestamp: int = 0) -> None:
+        """Turn the link's MAVLink v2 signing on (rc_link_signing_set, SIGNING.md): a 32-byte
+        secret key, our link id (0..255) and our starting timestamp (10 µs units since
+        2015-01-01 UTC). From then on only frames signed with ``key`` and fresh are obeyed,
+        and all telemetry goes out signed."""
+        key = bytes(key)
+        if len(key) != 32 or not any(key):
+            raise FirmwareError("a signing key is 32 bytes, not all zero")
+        if not (0 <= link_id <= 255 and 0 <= timestamp < 1 << 48):
+            raise FirmwareError(f"signing link id {link_id} or timestamp {timestamp} out of range")
+        self._lib.rc_link_signing_set(self._p_link, key, link_id, timestamp)
+
+    def disable_signing(self) -> None:
+        """Turn signing off (rc_link_signing_off): frames taken unchecked, sent unsigned."""
+        self._lib.rc_link_signing_off(self._p_link)
+
+    def signing_timestamp(self, now_us: int) -> int:
+        """The link's own signing timestamp at ``now_us`` (10 µs units since 2015-01-01)."""
+        return int(self._lib.rc_link_signing_timestamp(self._p_link, now_us & 0xFFFFFFFF))
+
+    def link_counters(self) -> dict[str, int]:
+        """The link's frame counters (LINK_COUNTERS): frames parsed, bad, ignored, and those
+        signing refused by reason."""
+        return {
+            name: int(self._lib.rc_link_counter(self._p_link, k))
+            for k, name in enumerate(LINK_COUNTERS)
+        }
 
     @property
     def mode(self) -> str:
