@@ -1,0 +1,553 @@
+"""``spherebench bench soak``: a long full-speed mission through lossy radio, and the stop after.
+
+The twin (``soak_full_speed``: C firmware in the loop, 2.5 m/s cruising with turns both ways)
+flies ``--minutes`` of simulated time behind the NRF24 model at 10 % bursty loss, then the link
+is cut at full speed and the run goes on until the failsafe has stopped and disarmed the rover.
+The far side of the radio is the real ground-station core, not a stand-in: the bridge's own
+frame filters (``bridge.frames.FrameFilter``, whole samples up, a stream down), the
+``GroundStation`` with its ``GcsSession`` flying the mission as a script (``ScriptInput``:
+HEARTBEAT, arm command, MANUAL_CONTROL at 25 Hz), the battery estimator and the mission log
+(``MissionLogWriter``, a real file).
+
+Why lockstep, without Zenoh pacing: the ground station's clocks (25 Hz commands, 3.5 s link
+loss, 10 s battery debounce) are wall-clock based live; compressing a 60-minute mission into a
+CI-length run at ``rate > 1`` would shrink them against the rover's 0.5 s failsafe and the test
+would measure the compression. In lockstep ground and rover share one simulated clock, so every
+timing stays exact at any speed. ``--rate X`` paces the loop at X times real time (0: flat out)
+for an endurance run in wall time; the Zenoh legs themselves are exercised by the live fault
+tests (``tests/test_fault_*.py``).
+
+Figures: ``memory_growth_pct`` (the process's resident set, VmRSS, median of the last three
+samples against the median of the first three after warm-up), ``frames_lost_unmodelled``
+(rover frames the radio model delivered whole but the ground never decoded: must be 0; frames
+the model lost, by a dropped write or a MAX_RT packet, are counted apart), and the stop after
+the cut: ``failsafe_stop_s`` (cut to disarmed) and ``failsafe_stop_m`` (path from the cut to
+still).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import tempfile
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol.nrf24 import Arrival
+
+SCENARIO = "soak_full_speed"
+BOOT_S = 2.0
+"""Rest before the mission: the firmware's 1 s boot calibration, then the arm command."""
+ARM_AT_S = 1.5
+STOP_WINDOW_S = 12.0
+"""Simulated time after the cut in which the failsafe must have stopped and disarmed."""
+RSS_PERIOD_S = 10.0
+"""Simulated seconds between resident-set samples."""
+WARMUP_FRACTION = 0.25
+WARMUP_MAX_S = 300.0
+TARGET_SETTLE_S = 6.0
+"""README target: 2 % settling of a 2.5 m/s speed step (the braking from cruise is one)."""
+
+
+# --- pure logic ----------------------------------------------------------------------------
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """Whole MAVLink v2 frames of a stream the sender made itself (v2, whole, in order)."""
+    out, i = [], 0
+    while i + 12 <= len(data) and data[i] == 0xFD:
+        end = i + 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        out.append(bytes(data[i:end]))
+        i = end
+    return out
+
+
+class FrameLedger:
+    """Accounts for every rover frame between the rover's radio and the ground station.
+
+    ``sent`` takes what the rover wrote (and where the link put it in its byte stream, or None
+    when the write was dropped whole); ``arrived`` the link's arrivals (offsets into that
+    stream); ``received`` the frames the ground decoded. A frame is lost to the model when its
+    write was dropped or any of its bytes fell in a packet the link never delivered (MAX_RT); a
+    frame delivered whole must reach the ground, byte for byte."""
+
+    def __init__(self) -> None:
+        self.frames_sent = 0
+        self.lost_dropped_write = 0
+        self.lost_max_rt = 0
+        self.delivered_whole = 0
+        self._pending: deque[list[Any]] = deque()  # [start, end, frame, damaged]
+        self._covered = 0  # stream offset up to which every byte arrived, or a gap was seen
+        self._expected: Counter[bytes] = Counter()
+        self._received: Counter[bytes] = Counter()
+        self.frames_received = 0
+
+    def sent(self, data: bytes, offset: int | None) -> None:
+        """The rover wrote ``data`` into the link at stream ``offset`` (None: dropped)."""
+        frames = split_frames(data)
+        self.frames_sent += len(frames)
+        if offset is None:
+            self.lost_dropped_write += len(frames)
+            return
+        for f in frames:
+            self._pending.append([offset, offset + len(f), f, False])
+            offset += len(f)
+
+    def arrived(self, arrivals: Sequence[Arrival]) -> None:
+        """Packets the ground end received, in stream order."""
+        for a in arrivals:
+            if a.offset > self._covered:  # a gap: the packets in it never came
+                for p in self._pending:
+                    if p[0] >= a.offset:
+                        break
+                    if p[1] > self._covered:
+                        p[3] = True
+            self._covered = max(self._covered, a.offset + len(a.data))
+            while self._pending and self._pending[0][1] <= self._covered:
+                _, _, frame, damaged = self._pending.popleft()
+                if damaged:
+                    self.lost_max_rt += 1
+                else:
+                    self.delivered_whole += 1
+                    self._expected[frame] += 1
+
+    def received(self, frames: Sequence[bytes]) -> None:
+        """Frames the ground station decoded."""
+        self.frames_received += len(frames)
+        self._received.update(frames)
+
+    def summary(self) -> dict[str, int]:
+        """Counts; ``unmodelled`` = delivered whole but never decoded (must be 0),
+        ``phantom`` = decoded but never delivered whole (must be 0)."""
+        return {
+            "sent": self.frames_sent,
+            "lost_to_modelled_radio": self.lost_dropped_write + self.lost_max_rt,
+            "lost_dropped_write": self.lost_dropped_write,
+            "lost_max_rt": self.lost_max_rt,
+            "in_flight_at_end": len(self._pending),
+            "delivered_whole": self.delivered_whole,
+            "received": self.frames_received,
+            "unmodelled": sum((self._expected - self._received).values()),
+            "phantom": sum((self._received - self._expected).values()),
+        }
+
+
+@dataclass(frozen=True)
+class StopFigures:
+    """How the rover stopped after its link was cut at ``t_cut`` (s): times from the cut (s,
+    None when it did not happen), path length from the cut to still (m)."""
+
+    t_cut: float
+    speed_at_cut: float
+    failsafe_s: float | None
+    still_s: float | None
+    disarmed_s: float | None
+    distance_m: float
+
+
+def stop_after_cut(
+    t: np.ndarray,
+    speed: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    mode: np.ndarray,
+    t_cut: float,
+    still_mps: float,
+) -> StopFigures:
+    """Stop figures from sampled truth: ``speed`` (m/s), ``x``, ``y`` (m), firmware ``mode``
+    (sim.firmware.MODES index) at times ``t`` (s). Still: |speed| < ``still_mps`` from then on."""
+    after = t >= t_cut
+    k0 = int(np.argmax(after))
+
+    def first(cond: np.ndarray) -> float | None:
+        hit = np.flatnonzero(cond & after)
+        return float(t[hit[0]] - t_cut) if hit.size else None
+
+    moving = np.flatnonzero((np.abs(speed) >= still_mps) & after)
+    k_still = int(moving[-1]) + 1 if moving.size else k0
+    still = float(t[k_still] - t_cut) if k_still < len(t) else None
+    k_end = min(k_still, len(t) - 1)
+    path = float(np.sum(np.hypot(np.diff(x[k0 : k_end + 1]), np.diff(y[k0 : k_end + 1]))))
+    return StopFigures(
+        t_cut=t_cut,
+        speed_at_cut=float(speed[k0]),
+        failsafe_s=first(mode == 3),
+        still_s=still,
+        disarmed_s=first(mode == 1),
+        distance_m=path,
+    )
+
+
+def stop_bounds(
+    v0: float, params: dict[str, float], command_period_s: float, sample_s: float = 0.0
+) -> dict[str, float]:
+    """Closed-form bounds on the stop from ``v0`` (m/s) with the core's ``params``
+    (sim.firmware.default_params names): the last command is at most one command period old at
+    the cut, so failsafe comes in [timeout - period, timeout + tick]; the speed reference then
+    slews down at most at ``accel_max_mps2``, so the path is at least the coasting plus
+    v0^2 / (2 a_max); disarmed at most the failsafe, the README's 2 % settling target of a
+    2.5 m/s step and ``still_time_s`` later. ``sample_s``: how late the samples may see a
+    change (their period), added to the upper bounds."""
+    timeout, tick = params["failsafe_timeout_s"], params["tick_s"]
+    a_max = params["accel_max_mps2"]
+    return {
+        "failsafe_min_s": timeout - command_period_s,
+        "failsafe_max_s": timeout + tick + sample_s,
+        "distance_min_m": abs(v0) * (timeout - command_period_s) + v0 * v0 / (2.0 * a_max),
+        "disarmed_max_s": timeout + 2 * tick + TARGET_SETTLE_S + params["still_time_s"] + sample_s,
+    }
+
+
+def memory_growth_pct(samples: Sequence[tuple[float, int]], warmup_s: float) -> float | None:
+    """Growth of the resident set after warm-up, %: median of the last three samples against
+    the median of the first three at t >= ``warmup_s``; ``samples`` are (t s, bytes)."""
+    rss = [r for t, r in samples if t >= warmup_s]
+    if len(rss) < 2:
+        return None
+    base, last = float(np.median(rss[:3])), float(np.median(rss[-3:]))
+    return 100.0 * (last - base) / base
+
+
+def mission_script(cycle: Sequence[Sequence[float]], minutes: float) -> dict[str, Any]:
+    """The ground station's script (groundstation.script_input format) for ``minutes`` of the
+    60-s reference ``cycle`` after the boot rest; the dead-man is held to the end."""
+    mission_s = minutes * 60.0
+    rows: list[list[float]] = [[0.0, 0.0, 0.0]]
+    k = 0
+    while BOOT_S + 60.0 * k < BOOT_S + mission_s:
+        for t, v, lat in cycle:
+            tt = BOOT_S + 60.0 * k + float(t)
+            if tt < BOOT_S + mission_s:
+                rows.append([tt, float(v), float(lat)])
+        k += 1
+    end = BOOT_S + mission_s + STOP_WINDOW_S
+    return {
+        "duration": end,
+        "reference": rows,
+        "enable": [[ARM_AT_S + 0.1, end + 1.0]],
+        "arm": [ARM_AT_S],
+    }
+
+
+def rss_bytes() -> int:
+    """Resident set of this process, bytes (Linux /proc/self/status VmRSS)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise RuntimeError("no VmRSS in /proc/self/status (bench soak needs Linux)")
+
+
+# --- the run (I/O edge: the process's RSS, the mission log file, optional pacing) ----------
+
+
+class SoakGround:
+    """The ground side of the radio for the soak (a sim.sil GroundLink): the NRF24 link, the
+    bridge's frame filters and the ground station, with every rover frame accounted."""
+
+    def __init__(self, link: Any, station: Any, rover_system_id: int = 1) -> None:
+        """``link``: protocol.nrf24.Nrf24Link; ``station``: groundstation.station.GroundStation
+        with its session and script input."""
+        from bridge.frames import FrameFilter
+        from protocol._generated import spherebench as mavlink
+
+        self.link = link
+        self.station = station
+        self.up = FrameFilter(whole=True)
+        self.down = FrameFilter(whole=False)
+        self.ledger = FrameLedger()
+        self._mav = mavlink.MAVLink(
+            None, srcSystem=rover_system_id, srcComponent=mavlink.MAV_COMP_ID_TELEMETRY_RADIO
+        )
+        self._next_status = 0.0
+
+    def to_rover(self, now: float) -> bytes:
+        """The ground station's frames at ``now`` (s) into the link; what reaches the rover."""
+        out = self.station.step(now)
+        if out:
+            passed, _ = self.up.feed(out)
+            if passed:
+                self.link.ground.write(passed, now)
+        return self.link.rover.read(now)
+
+    def from_rover(self, data: bytes, now: float) -> None:
+        """The rover's frames at ``now`` (s), with its radio's RADIO_STATUS once a second
+        (as sim.air_link.AirLink), into the link; what arrives goes to the station."""
+        if now >= self._next_status - 1e-9:
+            self._next_status += 1.0
+            st = self.link.rover.radio_status()
+            data = data + self._mav.radio_status_encode(
+                st.rssi, st.remrssi, st.txbuf, st.noise, st.remnoise, st.rxerrors, st.fixed
+            ).pack(self._mav)
+        if data:
+            offset = self.link.rover.stats.bytes_written
+            ok = self.link.rover.write(data, now)
+            self.ledger.sent(data, offset if ok else None)
+        arrivals = self.link.ground.receive(now)
+        if arrivals:
+            self.ledger.arrived(arrivals)
+            passed, n = self.down.feed(b"".join(a.data for a in arrivals))
+            if n:
+                self.ledger.received(split_frames(passed))
+                self.station.on_downlink(passed, now)
+
+    def summary(self) -> dict:
+        """The frame accounting and the link's counters."""
+        return {
+            "frames": self.ledger.summary(),
+            "radio_down": dataclasses.asdict(self.link.rover.stats),
+            "radio_up": dataclasses.asdict(self.link.ground.stats),
+            "bridge_down": self.down.counts.as_dict(),
+            "bridge_up": self.up.counts.as_dict(),
+        }
+
+
+def soak_scenario(minutes: float, seed: int | None = None) -> tuple[Any, list[list[float]]]:
+    """The twin's scenario for a soak of ``minutes`` (the mission, then the cut and the stop
+    window) and the 60-s reference cycle it repeats."""
+    from sim.scenario import load_scenario
+
+    if not (math.isfinite(minutes) and minutes > 0):
+        raise ValueError(f"--minutes must be > 0, got {minutes:g}")
+    base = load_scenario(SCENARIO)
+    cycle = [list(r) for r in base.drive.reference]
+    t_cut = BOOT_S + minutes * 60.0
+    drive = dataclasses.replace(base.drive, link_down=((t_cut, t_cut + 2 * STOP_WINDOW_S),))
+    sc = dataclasses.replace(
+        base,
+        duration=t_cut + STOP_WINDOW_S,
+        drive=drive,
+        seed=base.seed if seed is None else seed,
+    )
+    return sc, cycle
+
+
+def run_soak(
+    minutes: float = 60.0,
+    rate: float = 0.0,
+    seed: int | None = None,
+    log_dir: Path | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> dict[str, Any]:
+    """Fly the soak (module docstring) and return its report. ``rate``: pace at that many
+    times real time (0: as fast as possible); ``log_dir``: keep the mission log there."""
+    from estimator.battery import BatteryEstimator, EstimatorParams
+    from estimator.pendulum import PendulumKalman
+    from groundstation.mission_log import MissionLogWriter, MissionMeta
+    from groundstation.script_input import ScriptInput
+    from groundstation.session import GcsSession
+    from groundstation.station import GroundStation, StationParts
+    from sim.air_link import link_from
+    from sim.sil import ClosedLoopPilot, closed_loop_twin
+
+    if not (math.isfinite(rate) and rate >= 0):
+        raise ValueError(f"--rate must be >= 0 (0 = as fast as possible), got {rate:g}")
+    sc, cycle = soak_scenario(minutes, seed)
+    t_cut = sc.drive.link_down[0][0]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(log_dir) if log_dir is not None else Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        script = folder / "soak_script.toml"
+        script.write_text(_toml(mission_script(cycle, minutes)), encoding="utf-8")
+        log = MissionLogWriter(
+            folder / "soak.tlog",
+            MissionMeta(rover="soak", endpoint="lockstep", started_unix=0.0, seed=sc.seed,
+                        clock={"time_base": "sim", "t0_unix_us": 0}),
+            durable=False,
+        )  # fmt: skip
+        station = GroundStation(
+            GcsSession(),
+            StationParts(
+                input=ScriptInput(script),
+                log=log,
+                pendulum=PendulumKalman(),
+                battery=BatteryEstimator(EstimatorParams.from_pack()),
+            ),
+        )
+        twin = closed_loop_twin(sc)
+        seed_link = int(np.random.SeedSequence(sc.seed).generate_state(1)[0])
+        ground = SoakGround(link_from(sc.radio, seed_link), station)
+        pilot = ClosedLoopPilot(sc, twin, ground=ground)
+        report = _fly(sc, twin, pilot, station, t_cut, rate, progress)
+        log_summary = log.close()
+        report["mission_log"] = {
+            "records": log.records,
+            "frames": dict(log.frames),
+            "path": str(folder / "soak.tlog") if log_dir is not None else None,
+            "complete": bool(log_summary.get("complete", True)),
+        }
+    report["minutes"] = minutes
+    return report
+
+
+def _toml(d: dict[str, Any]) -> str:
+    def val(v: Any) -> str:
+        return json.dumps(v)  # numbers and nested lists of numbers read the same in TOML
+
+    return "".join(f"{k} = {val(v)}\n" for k, v in d.items())
+
+
+def _fly(
+    sc: Any,
+    twin: Any,
+    pilot: Any,
+    station: Any,
+    t_cut: float,
+    rate: float,
+    progress: Callable[[float], None] | None,
+) -> dict[str, Any]:
+    from sim.firmware import default_params
+
+    n_ticks = round(sc.duration / twin.tick_s)
+    per_rss = max(1, round(RSS_PERIOD_S / twin.tick_s))
+    per_s = max(1, round(1.0 / twin.tick_s))
+    rss: list[tuple[float, int]] = [(0.0, rss_bytes())]
+    rows: list[tuple[float, float, float, float, int]] = []  # around the cut
+    link_lost_at: float | None = None
+    wall0 = time.perf_counter()
+    for i in range(1, n_ticks + 1):
+        twin.tick(pilot.setpoint_for_tick(twin))
+        t = twin.now
+        if t >= t_cut - 1.0:
+            tr = twin.truth()
+            rows.append((t, tr.speed, tr.pos[0], tr.pos[1], int(pilot.core.outputs.mode)))
+            if link_lost_at is None and t >= t_cut and station.session.link_state == "lost":
+                link_lost_at = t
+        if i % per_rss == 0:
+            rss.append((t, rss_bytes()))
+        if i % per_s == 0:
+            if not np.isfinite(twin.data.qpos).all():
+                raise RuntimeError(f"physics diverged at t = {t:.3f} s (non-finite state)")
+            if progress is not None:
+                progress(t)
+            if rate > 0:
+                ahead = t / rate - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+    wall = time.perf_counter() - wall0
+    arr = np.array(rows)
+    params = default_params()
+    stop = stop_after_cut(
+        arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], t_cut, params["still_speed_mps"]
+    )
+    mission_s = t_cut - BOOT_S
+    warmup = BOOT_S + min(WARMUP_MAX_S, WARMUP_FRACTION * mission_s)
+    growth = memory_growth_pct([s for s in rss if s[0] <= t_cut], warmup)
+    link = pilot.link_summary()
+    frames = link["frames"]
+    gs = station.summary()
+    return {
+        "sim_minutes": mission_s / 60.0,
+        "sim_seconds_total": twin.now,
+        "wall_seconds": wall,
+        "realtime_factor": twin.now / wall if wall > 0 else None,
+        "rate": rate,
+        "memory_growth_pct": growth,
+        "rss_mb": {
+            "start": rss[0][1] / 2**20,
+            "after_warmup": next((r for t, r in rss if t >= warmup), rss[-1][1]) / 2**20,
+            "end": rss[-1][1] / 2**20,
+            "warmup_s": warmup,
+            "samples": len(rss),
+        },
+        "frames_lost_unmodelled": frames["unmodelled"],
+        "frames_phantom": frames["phantom"],
+        "frames": frames,
+        "radio_loss": sc.radio.loss,
+        "radio_mean_burst": sc.radio.mean_burst,
+        "failsafe_stop_s": stop.disarmed_s,
+        "failsafe_stop_m": stop.distance_m,
+        "failsafe": {
+            **dataclasses.asdict(stop),
+            "bounds": stop_bounds(stop.speed_at_cut, params, sc.drive.command_period, twin.tick_s),
+        },
+        "gcs_link_lost_after_cut_s": None if link_lost_at is None else link_lost_at - t_cut,
+        "gcs": {
+            "frames_down": station.frames_down,
+            "frames_up": station.frames_up,
+            "foreign_frames": station.foreign_frames,
+            "session_frames_missing": station.session.frames_missing,
+            "events": len(station.events),
+            "mode": gs.get("mode"),
+        },
+        "radio_down": link["radio_down"],
+        "bridge_down": link["bridge_down"],
+        "firmware_modes": [{"t": t, "mode": m} for t, m in pilot.mode_changes],
+    }
+
+
+def format_soak(r: dict[str, Any]) -> str:
+    """The soak report as a table."""
+
+    def f(x: float | None, fmt: str = ".2f", unit: str = "") -> str:
+        return "n/a" if x is None else f"{x:{fmt}}{unit}"
+
+    fr, fs, m = r["frames"], r["failsafe"], r["rss_mb"]
+    b = fs["bounds"]
+    growth = f(r["memory_growth_pct"], "+.2f", " %")
+    rows = [
+        ("simulated mission", f"{r['sim_minutes']:.1f} min at 2.5 m/s with turns, "
+         f"{100 * r['radio_loss']:.0f} % loss in bursts of {r['radio_mean_burst']:g}"),
+        ("wall time", f"{r['wall_seconds']:.1f} s "
+         f"({f(r['realtime_factor'], '.1f')} x real time)"),
+        ("memory_growth_pct", f"{growth} (RSS {m['after_warmup']:.1f} MB after "
+         f"{m['warmup_s']:.0f} s warm-up -> {m['end']:.1f} MB, {m['samples']} samples)"),
+        ("rover frames sent", f"{fr['sent']}"),
+        ("  lost to modelled radio", f"{fr['lost_to_modelled_radio']} (dropped writes "
+         f"{fr['lost_dropped_write']}, MAX_RT packets {fr['lost_max_rt']})"),
+        ("  decoded at the ground", f"{fr['received']} "
+         f"({fr['in_flight_at_end']} in flight at the end)"),
+        ("frames_lost_unmodelled", f"{r['frames_lost_unmodelled']} "
+         f"(phantom {r['frames_phantom']})"),
+        ("failsafe_stop_s", f"{f(r['failsafe_stop_s'])} s cut -> disarmed (failsafe after "
+         f"{f(fs['failsafe_s'])} s, still after {f(fs['still_s'])} s; bound <= "
+         f"{b['disarmed_max_s']:.2f} s)"),
+        ("failsafe_stop_m", f"{r['failsafe_stop_m']:.2f} m from {fs['speed_at_cut']:.2f} m/s "
+         f"(closed form >= {b['distance_min_m']:.2f} m)"),
+        ("gcs link lost after cut", f"{f(r['gcs_link_lost_after_cut_s'])} s"),
+    ]  # fmt: skip
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    """``spherebench bench soak``; exit 1 when a frame was lost unmodelled or the rover did not
+    stop, 2 on bad input."""
+    try:
+        show = sys.stderr.isatty()
+        report = run_soak(
+            args.minutes, args.rate, args.seed, Path(args.log_dir) if args.log_dir else None,
+            progress=(lambda t: print(f"\rsoak: {t / 60:.1f} min", end="", file=sys.stderr))
+            if show else None,
+        )  # fmt: skip
+        if show:
+            print(file=sys.stderr)
+    except ValueError as exc:
+        print(f"spherebench: error: {exc}", file=sys.stderr)
+        return 2
+    from spherebench.output import finite_json
+
+    print(json.dumps(finite_json(report), indent=2) if args.json else format_soak(report))
+    ok = report["frames_lost_unmodelled"] == 0 and report["failsafe_stop_s"] is not None
+    return 0 if ok else 1
+
+
+def add_parsers(bsub: argparse._SubParsersAction) -> None:
+    """Register ``bench soak`` under the ``bench`` subcommands."""
+    p = bsub.add_parser("soak", help="long full-speed mission through 10 %% bursty loss, then cut")
+    p.add_argument("--minutes", type=float, default=60.0, help="simulated mission (default 60)")
+    p.add_argument(
+        "--rate", type=float, default=0.0, help="pace at X times real time (default 0: flat out)"
+    )
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--log-dir", help="keep the mission log (soak.tlog) in this folder")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_bench_soak)
