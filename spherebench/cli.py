@@ -319,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench.bench_replay import add_parsers as add_bench_replay
 
     add_bench_replay(bsub)
+    from spherebench.bench_soak import add_parsers as add_bench_soak
+
+    add_bench_soak(bsub)
 
     from spherebench.live import add_parsers
 
