@@ -1,0 +1,68 @@
+"""Fault: total radio loss while driving at 2.5 m/s (lockstep, firmware in the loop): the rover
+is stopped and disarmed; the time and distance to stop against closed-form bounds."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from sim.firmware import default_params
+from sim.runner import run_scenario
+from sim.scenario import load_scenario
+from spherebench.bench_soak import StopFigures, stop_after_cut, stop_bounds
+
+FIGURES = Path("out") / "faults"
+
+
+@pytest.fixture(scope="module")
+def stop() -> tuple[StopFigures, dict[str, float]]:
+    sc = load_scenario("fault_radio_loss_2p5mps")
+    res = run_scenario(sc)
+    tr = res.trace
+    t_cut = sc.drive.link_down[0][0]
+    params = default_params()
+    s = stop_after_cut(
+        tr["t"], tr["speed"], tr["x"], tr["y"], tr["fw_mode"], t_cut, params["still_speed_mps"]
+    )
+    bounds = stop_bounds(s.speed_at_cut, params, sc.drive.command_period, sc.trace_period)
+    fig = {"fault": "radio_loss_2p5mps", **s.__dict__, "bounds": bounds}
+    d_min = bounds["distance_min_m"]
+    print(f"\nradio loss at {s.speed_at_cut:.2f} m/s: failsafe after {s.failsafe_s:.2f} s, "
+          f"still after {s.still_s:.2f} s, disarmed after {s.disarmed_s:.2f} s, "
+          f"{s.distance_m:.2f} m to stop (closed form >= {d_min:.2f} m)")  # fmt: skip
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    (FIGURES / "radio_loss.json").write_text(json.dumps(fig, indent=2) + "\n")
+    return s, bounds
+
+
+def test_rover_was_at_full_speed_when_the_link_went(stop: tuple[StopFigures, dict]) -> None:
+    s, _ = stop
+    assert s.speed_at_cut == pytest.approx(2.5, abs=0.05)
+
+
+def test_failsafe_starts_one_timeout_after_the_last_command(stop: tuple[StopFigures, dict]) -> None:
+    s, b = stop
+    assert s.failsafe_s is not None
+    assert b["failsafe_min_s"] <= s.failsafe_s <= b["failsafe_max_s"]
+
+
+def test_rover_stops_and_disarms_within_the_bound(stop: tuple[StopFigures, dict]) -> None:
+    s, b = stop
+    assert s.still_s is not None and s.disarmed_s is not None
+    # disarmed only after still_time_s of standing still (the firmware's own speed estimate)
+    assert s.disarmed_s >= s.failsafe_s + default_params()["still_time_s"]
+    assert s.disarmed_s <= b["disarmed_max_s"]
+
+
+def test_stopping_distance_is_no_shorter_than_the_slew_limit_allows(
+    stop: tuple[StopFigures, dict],
+) -> None:
+    s, b = stop
+    a_max = default_params()["accel_max_mps2"]
+    assert s.distance_m >= b["distance_min_m"]
+    # and no longer than coasting to the failsafe plus braking at half the slew limit
+    assert s.distance_m <= s.speed_at_cut * b["failsafe_max_s"] + s.speed_at_cut**2 / a_max
+    assert math.isfinite(s.distance_m)
