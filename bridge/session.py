@@ -17,7 +17,10 @@ Keys of rover ``R`` (DESIGN.md, data path):
                                    what no real rover can send, for scoring estimators live
 
 Sessions are peers with explicit endpoints and multicast scouting off (unless asked for): on a
-bench, who talks to whom is written on the command line, never discovered by chance.
+bench, who talks to whom is written on the command line, never discovered by chance. Across
+hosts, every process is instead a client of a router (bridge.router) and logs in with a user
+name and password (Zenoh's usrpwd authentication); the router's access control decides what
+each user may publish and subscribe to.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ import json
 import re
 import socket
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 PREFIX = "spherebench"
@@ -43,8 +47,15 @@ TWIN_DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 """Where ``spherebench twin`` listens unless told otherwise."""
 BRIDGE_DEFAULT_LISTEN = "tcp/127.0.0.1:7448"
 """Where ``spherebench bridge`` listens for ground stations unless told otherwise."""
+ROUTER_DEFAULT_LISTEN = "tcp/0.0.0.0:7449"
+"""Where ``spherebench router`` listens unless told otherwise (every interface: it joins hosts)."""
+ROUTER_DEFAULT_CONNECT = "tcp/127.0.0.1:7449"
+"""What a ``--mode client`` process connects to unless told otherwise."""
+MODES = ("peer", "client")
+"""Session modes a bench process may take: a peer (loopback benches), or a client of a router."""
 
 _ROVER_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+_USER_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 _RUST_WHERE = re.compile(r" at /\S+?\.rs:\d+\.?")
 
@@ -121,18 +132,78 @@ class Keys:
 @dataclass(frozen=True)
 class ZenohOptions:
     """Where a process's Zenoh session listens and what it connects to (Zenoh endpoint
-    strings such as ``tcp/127.0.0.1:7447``), and whether it scouts by UDP multicast."""
+    strings such as ``tcp/127.0.0.1:7447``), and whether it scouts by UDP multicast.
+
+    ``mode``: "peer" (the default) or "client" (of a router: connects only, never listens).
+    ``user`` / ``password``: usrpwd credentials presented to the router (both or neither)."""
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    mode: str = "peer"
+    user: str | None = None
+    password: str | None = field(default=None, repr=False)
 
     def describe(self) -> str:
         """One line for the user: what the session listens on and connects to."""
         listen = ", ".join(self.listen) or "nothing"
         connect = ", ".join(self.connect) or "nothing"
         scouting = "on" if self.multicast_scouting else "off"
-        return f"listening on {listen}; connecting to {connect}; multicast scouting {scouting}"
+        line = f"listening on {listen}; connecting to {connect}; multicast scouting {scouting}"
+        if self.mode != "peer":
+            line = f"{self.mode} mode, {line}"
+        if self.user is not None:
+            line += f"; as user {self.user}"
+        return line
+
+
+def check_options(options: ZenohOptions) -> ZenohOptions:
+    """``options`` if they are consistent, else ValueError with one line naming the fix."""
+    if options.mode not in MODES:
+        raise ValueError(f"bad Zenoh mode {options.mode!r}: use one of {', '.join(MODES)}")
+    for e in (*options.listen, *options.connect):
+        check_endpoint(e)
+    if options.mode == "client":
+        if options.listen:
+            raise ValueError(
+                "--listen does not go with --mode client: a client only connects (to the router)"
+            )
+        if not options.connect:
+            raise ValueError("--mode client needs --connect EP: the router's endpoint")
+    if (options.user is None) != (options.password is None):
+        raise ValueError("--user and --password-file go together: give both or neither")
+    if options.user is not None:
+        check_user(options.user)
+    return options
+
+
+def check_user(user: str) -> str:
+    """``user`` if it is a valid user name (letters, digits, '_', '-', '.'), else ValueError."""
+    if not isinstance(user, str) or not _USER_RE.match(user):
+        raise ValueError(f"bad user name {user!r}: use letters, digits, '_', '-' or '.'")
+    return user
+
+
+def read_password_file(path: str | Path) -> str:
+    """The password in ``path``: its one line, without the line end; ValueError (one line)
+    when the file is missing, unreadable, empty or has more than one line."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValueError(
+            f"password file {p} not found: write the user's password into it, one line"
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or type(exc).__name__
+        raise ValueError(f"cannot read password file {p}: {reason}") from None
+    lines = text.splitlines()
+    if len(lines) != 1 or not lines[0]:
+        raise ValueError(
+            f"password file {p}: expected the password on one line, found {len(lines)} lines"
+            + ("" if lines else " (empty file)")
+        )
+    return lines[0]
 
 
 def check_endpoint(endpoint: str) -> str:
@@ -145,14 +216,14 @@ def check_endpoint(endpoint: str) -> str:
 
 
 def zenoh_config(options: ZenohOptions) -> Any:
-    """The ``zenoh.Config`` for ``options``: peer mode, exactly the endpoints given, multicast
-    scouting as asked, LEASE_MS lease, CONNECT_RETRY_MS retries."""
+    """The ``zenoh.Config`` for ``options``: their mode (peer unless asked), exactly the
+    endpoints given, multicast scouting as asked, LEASE_MS lease, CONNECT_RETRY_MS retries,
+    and the usrpwd credentials when given."""
     import zenoh
 
-    for e in (*options.listen, *options.connect):
-        check_endpoint(e)
+    check_options(options)
     c = zenoh.Config()
-    c.insert_json5("mode", json.dumps("peer"))
+    c.insert_json5("mode", json.dumps(options.mode))
     c.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
     c.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
     c.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
@@ -162,6 +233,9 @@ def zenoh_config(options: ZenohOptions) -> Any:
     first, longest = CONNECT_RETRY_MS
     retry = {"period_init_ms": first, "period_max_ms": longest, "period_increase_factor": 2}
     c.insert_json5("connect/retry", json.dumps(retry))
+    if options.user is not None:
+        usrpwd = {"user": options.user, "password": options.password}
+        c.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
     return c
 
 
@@ -182,7 +256,11 @@ def open_session(options: ZenohOptions) -> Any:
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     except zenoh.ZError as exc:
-        raise SessionError(f"cannot open the Zenoh session: {zenoh_error_line(exc)}") from None
+        line = zenoh_error_line(exc)
+        if options.mode == "client" and line.startswith("Unable to connect"):
+            # a router that is down and one that refused the credentials look the same here
+            line += " (is the router running there, and does it know this --user and password?)"
+        raise SessionError(f"cannot open the Zenoh session: {line}") from None
 
 
 def undeclare_all(entities: Iterable[Any]) -> None:

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bridge.session import BRIDGE_DEFAULT_LISTEN, SessionError, ZenohOptions, open_session
+from bridge.session import BRIDGE_DEFAULT_LISTEN, SessionError, open_session
 from groundstation.station import Event, GroundStation, StationParts
 from spherebench.output import finite_json
 
@@ -74,8 +74,9 @@ def open_station(
     session = None
     if with_session:
         from groundstation.session import GcsSession
+        from spherebench.keygen import gcs_signing
 
-        session = GcsSession()
+        session = GcsSession(**gcs_signing(args))
     return GroundStation(session, parts)
 
 
@@ -194,12 +195,17 @@ def run_gcs(args: argparse.Namespace) -> dict:
     rover = check_rover(args.rover)
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    connect = tuple(args.connect or (BRIDGE_DEFAULT_LISTEN,))
-    options = ZenohOptions(tuple(args.listen or ()), connect, args.multicast_scouting)
+    from spherebench.live import _options
+
+    options = _options(args, [], [BRIDGE_DEFAULT_LISTEN])  # --mode client: the router's
+    connect = options.connect
     if args.mavlink_out is not None:
         from groundstation.mavlink_out import parse_mavlink_out
 
         parse_mavlink_out(args.mavlink_out)  # a bad value is refused before anything opens
+    from spherebench.keygen import gcs_signing
+
+    gcs_signing(args)  # so is a bad signing key file
     started = time.time()
     source = _input(args)
     station: GroundStation | None = None
@@ -349,6 +355,9 @@ def add_parsers(sub: Any) -> None:
     g.add_argument("--log", metavar="FILE.tlog", help="mission log (default missions/)")
     g.add_argument("--no-log", action="store_true", help="do not log the mission")
     add_mavlink_out_argument(g)
+    from spherebench.keygen import add_signing_argument
+
+    add_signing_argument(g)
     g.add_argument("--duration", type=float, help="stop after this many seconds")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_zenoh_arguments(g, "nothing", BRIDGE_DEFAULT_LISTEN)

@@ -2,17 +2,21 @@
 
     spherebench twin --rover R [--scenario NAME|FILE] [--rate 1.0] [--duration S]
                      [--listen EP]... [--connect EP]... [--multicast-scouting]
+                     [--mode peer|client] [--user NAME --password-file FILE]
     spherebench bridge --rover R --endpoint twin [--listen EP]... [--connect EP]...
-                     [--multicast-scouting]
+                     [--multicast-scouting] [--mode peer|client]
+                     [--user NAME --password-file FILE]
 
 The twin runs the closed-loop twin (C firmware in the loop) paced to the wall clock (sim.live),
 behind the modelled NRF24 link, with the far side of its radio on the twin/* keys
 (bridge.twin_link). The bridge routes the ground station's keys to an endpoint (bridge.core).
 Both are Zenoh peers with explicit endpoints and multicast scouting off unless asked for; by
 default the twin listens on tcp/127.0.0.1:7447 and the bridge listens on tcp/127.0.0.1:7448
-(for ground stations) and connects to the twin's. Both print their Zenoh endpoints at start
-and stop cleanly, exit 0, on SIGINT or SIGTERM. A bad endpoint string, a port in use or a bad
-scenario is one line on stderr and exit 2.
+(for ground stations) and connects to the twin's. Across hosts both are clients of a router
+(``--mode client``, bridge.router) and log in with ``--user`` / ``--password-file``. Both
+print their Zenoh endpoints at start and stop cleanly, exit 0, on SIGINT or SIGTERM. A bad
+endpoint string, a port in use, a bad scenario or a missing password file is one line on
+stderr and exit 2.
 """
 
 from __future__ import annotations
@@ -29,12 +33,16 @@ from typing import Any
 from bridge.endpoint import ACCEPTED_FORMS, EndpointError
 from bridge.session import (
     BRIDGE_DEFAULT_LISTEN,
+    MODES,
+    ROUTER_DEFAULT_CONNECT,
     TWIN_DEFAULT_LISTEN,
     SessionError,
     ZenohOptions,
     check_endpoint,
+    check_options,
     check_rover,
     open_session,
+    read_password_file,
     undeclare_all,
 )
 from bridge.twin_link import ZenohGroundLink
@@ -129,11 +137,25 @@ class LiveTwin:
 
 
 def _options(args: argparse.Namespace, listen: list[str], connect: list[str]) -> ZenohOptions:
+    """The ZenohOptions of add_zenoh_arguments' flags, ``listen``/``connect`` when none are
+    given (a client: no listen, the router's default endpoint); ValueError, one line."""
+    mode = getattr(args, "mode", "peer")
+    if mode == "client":
+        listen, connect = [], [ROUTER_DEFAULT_CONNECT]
     listen = args.listen if args.listen is not None else listen
     connect = args.connect if args.connect is not None else connect
     for e in (*listen, *connect):
         check_endpoint(e)
-    return ZenohOptions(tuple(listen), tuple(connect), bool(args.multicast_scouting))
+    user, password = getattr(args, "user", None), None
+    password_file = getattr(args, "password_file", None)
+    if (user is None) != (password_file is None):
+        raise ValueError("--user and --password-file go together: give both or neither")
+    if password_file is not None:
+        password = read_password_file(password_file)
+    options = ZenohOptions(
+        tuple(listen), tuple(connect), bool(args.multicast_scouting), mode, user, password
+    )
+    return check_options(options)
 
 
 @contextmanager
@@ -258,6 +280,15 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, listen: str, connect: str) -
         "--multicast-scouting", action="store_true",
         help="find peers by UDP multicast too (off by default: endpoints are explicit)",
     )  # fmt: skip
+    p.add_argument(
+        "--mode", choices=MODES, default="peer",
+        help=f"peer (default), or client of a router (spherebench router; connects to "
+        f"{ROUTER_DEFAULT_CONNECT} unless --connect, never listens)",
+    )  # fmt: skip
+    p.add_argument("--user", metavar="NAME", help="log in to the router as NAME (usrpwd)")
+    p.add_argument(
+        "--password-file", metavar="FILE", help="the password of --user, one line in FILE"
+    )
 
 
 def add_parsers(sub: Any) -> None:
