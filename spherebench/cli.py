@@ -335,6 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench import hil_cli
 
     hil_cli.add_parsers(sub)
+    from spherebench import router_cli
+
+    router_cli.add_parsers(sub)
     return p
 
 
