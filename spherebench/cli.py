@@ -338,6 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
     from spherebench import router_cli
 
     router_cli.add_parsers(sub)
+    from spherebench import keygen
+
+    keygen.add_parsers(sub)
     return p
 
 
