@@ -102,7 +102,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "release_s": "float",
     },
     "sensors": {"noise": "bool"},
-    "firmware": {"tick": "float", "params": "floats"},
+    "firmware": {"tick": "float", "params": "floats", "signing_key_file": "str"},
     "radio": {
         "model": "str",
         "air_rate": "int",
@@ -269,6 +269,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     fw = Firmware(
         tick=float(fw_raw.get("tick", Firmware.tick)),
         params=tuple(sorted((k, float(v)) for k, v in fw_raw.get("params", {}).items())),
+        signing_key_file=str(fw_raw.get("signing_key_file", "")),
     )
     _require(
         0.001 <= fw.tick <= 0.1,

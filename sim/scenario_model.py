@@ -127,6 +127,9 @@ class Firmware:
 
     tick: float = 0.01  # control period, s (a whole number of twin ticks)
     params: tuple[tuple[str, float], ...] = ()  # overrides of the core's parameter table
+    # MAVLink signing key file for the core's link (SIGNING.md; spherebench keygen), "" = off.
+    # The path only: the scenario is published and logged, the key never is.
+    signing_key_file: str = ""
 
 
 @dataclass(frozen=True)

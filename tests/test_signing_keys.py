@@ -95,3 +95,24 @@ def test_a_keygen_key_signs_commands_the_firmware_core_obeys(tmp_path):
     core.link_rx(gcs.encode(mc) + stranger.encode(mc), 0)
     c = core.link_counters()
     assert (c["frames_ok"], c["sign_bad"], c["sign_unsigned"], c["sign_replay"]) == (2, 1, 0, 0)
+
+
+def test_a_scenario_carries_the_key_files_path_never_the_key(tmp_path):
+    from groundstation.mission_log import scenario_record
+    from sim.scenario import ScenarioError, parse_scenario
+
+    path = tmp_path / "twin.key"
+    assert _keygen(path) == 0
+    raw = {
+        "duration": 1.0,
+        "drive": {"mode": "closed-loop", "reference": [[0.0, 0.0, 0.0]]},
+        "firmware": {"signing_key_file": str(path)},
+    }
+    sc = parse_scenario(raw)
+    assert sc.firmware.signing_key_file == str(path)
+    assert load_key_file(sc.firmware.signing_key_file) == load_key_file(path)
+    published = json.dumps(scenario_record(sc))  # what the twin tells the ground station
+    assert str(path) in published and load_key_file(path).hex() not in published
+    assert parse_scenario({**raw, "firmware": {}}).firmware.signing_key_file == ""
+    with pytest.raises(ScenarioError, match="signing_key_file"):
+        parse_scenario({**raw, "firmware": {"signing_key_file": 7}})
