@@ -24,10 +24,13 @@ import pytest
 
 from bridge.router import (
     DEFAULT_ACL,
+    OpenRouter,
     RouterError,
+    RouterOptions,
     acl_usernames,
     check_acl,
     load_acl,
+    open_router,
     parse_users,
     router_config,
 )
@@ -87,6 +90,7 @@ class Bench:
     def __init__(self, creds: Path) -> None:
         self.creds = creds
         self.procs: list[subprocess.Popen] = []
+        self.router: OpenRouter | None = None
 
     def spawn(self, netns: str | None, *args: str) -> subprocess.Popen:
         prefix = ["ip", "netns", "exec", netns] if netns else []
@@ -111,15 +115,19 @@ class Bench:
         self, listen: list[str], bench_ep: str, router_ns: str | None = None,
         bench_ns: str | None = None,
     ) -> None:  # fmt: skip
-        """The router listening on ``listen``; twin and bridge connecting to ``bench_ep``."""
-        listen_args = [a for e in listen for a in ("--listen", e)]
-        router = self.spawn(
-            router_ns, "router", *listen_args, "--users", str(self.creds / "users.txt")
-        )
-        line = first_line(router)
-        assert "zenoh router" in line and "users gcs, bridge, twin, observer" in line, (
-            line, router.stderr.read() if router.poll() is not None else "",
-        )  # fmt: skip
+        """The router listening on ``listen`` (in this process unless ``router_ns`` names a
+        network namespace for its process); twin and bridge processes connecting to
+        ``bench_ep``."""
+        users = self.creds / "users.txt"
+        if router_ns is None:
+            self.router = open_router(RouterOptions(tuple(listen), DEFAULT_ACL, users))
+        else:
+            listen_args = [a for e in listen for a in ("--listen", e)]
+            router = self.spawn(router_ns, "router", *listen_args, "--users", str(users))
+            line = first_line(router)
+            assert "zenoh router" in line and "users gcs, bridge, twin, observer" in line, (
+                line, router.stderr.read() if router.poll() is not None else "",
+            )  # fmt: skip
         twin = self.spawn(bench_ns, "twin", "--rover", ROVER, "--rate", "5", "--connect",
                           bench_ep, *self.login("twin"))  # fmt: skip
         bridge = self.spawn(bench_ns, "bridge", "--rover", ROVER, "--endpoint", "twin",
@@ -140,6 +148,10 @@ class Bench:
                 p.kill()
                 _, err = p.communicate()
             out.append((p.returncode, err))
+        self.procs = []
+        if self.router is not None:
+            self.router.close()
+            self.router = None
         return out
 
 
@@ -361,18 +373,16 @@ def test_bad_router_and_credential_arguments_are_one_line_and_exit_2(
     assert err.count("\n") == 1 and needle.format(d=creds) in err, err
 
 
-def test_the_router_process_refuses_a_port_in_use(creds: Path) -> None:
+def test_the_router_refuses_a_port_in_use(creds: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        p = subprocess.run(
-            [sys.executable, "-m", "spherebench", "router", "--listen", ep(port), "--users",
-             str(creds / "users.txt")], cwd=ROOT, capture_output=True, text=True, timeout=30,
-        )  # fmt: skip
-    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "in use" in p.stderr, p.stderr
+        rc = main(["router", "--listen", ep(port), "--users", str(creds / "users.txt")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "in use" in err and ep(port) in err, err
 
 
 def test_the_router_names_its_users_never_their_passwords_and_stops_on_sigint(
