@@ -178,7 +178,14 @@ class GcsSession:
         self.command_tries = command_tries
         self.codec = MavCodec(system_id, component_id)
         if signing_key is not None:
-            self.codec.enable_signing(signing_key, signing_link_id, signing_timestamp)
+            # RADIO_STATUS comes from the USB radio gateway, not the rover: unsigned, and it
+            # only feeds the RSSI display
+            self.codec.enable_signing(
+                signing_key,
+                signing_link_id,
+                signing_timestamp,
+                allow_unsigned=frozenset({dialect.MAVLINK_MSG_ID_RADIO_STATUS}),
+            )
         self._sign_t0: tuple[float, int] | None = None  # (first tick's now_s, its timestamp)
         self._rejects_seen = dict.fromkeys(REJECT_REASONS, 0)
         self._events: list[SessionEvent] = []

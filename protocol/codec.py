@@ -122,15 +122,24 @@ class MavCodec:
         self._unknown_msgid = 0
         self._garbage_bytes = 0
         self._signing: _signing.SigningState | None = None
+        self._allow_unsigned: frozenset[int] = frozenset()
         self._signer: dialect.MAVLink | None = None
         self._rejected_bytes = 0
         self._rejects = dict.fromkeys(_signing.REJECT_REASONS, 0)
 
-    def enable_signing(self, key: bytes, link_id: int = 0, timestamp: int = 0) -> None:
+    def enable_signing(
+        self,
+        key: bytes,
+        link_id: int = 0,
+        timestamp: int = 0,
+        allow_unsigned: frozenset[int] = frozenset(),
+    ) -> None:
         """Sign everything encoded from now on with ``key`` (32 bytes) and ``link_id``, starting at
         ``timestamp`` (10 µs units since 2015-01-01 UTC, protocol.signing.timestamp_at), and
-        accept only frames signed with it. Raises SigningKeyError for a bad key or value."""
+        accept only frames signed with it, except unsigned frames of the message ids in
+        ``allow_unsigned``. Raises SigningKeyError for a bad key or value."""
         state = _signing.SigningState(key, link_id, timestamp)
+        self._allow_unsigned = frozenset(allow_unsigned)
         signer = dialect.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
         signer.signing.secret_key = state.key
         signer.signing.link_id = link_id
@@ -231,6 +240,8 @@ class MavCodec:
                 continue
             if self._signing is not None:
                 verdict = self._signing.check(memoryview(buf)[pos : pos + frame_len])
+                if verdict == _signing.UNSIGNED and msg_cls.id in self._allow_unsigned:
+                    verdict = _signing.OK
                 if verdict != _signing.OK:
                     self._rejects[verdict] += 1
                     self._rejected_bytes += frame_len

@@ -231,6 +231,11 @@ def test_ground_station_rejects_a_fake_and_a_replayed_rover_once_warned_per_reas
     warnings = [e.text for e in session.drain_events() if e.level == "warning"]
     assert sum("rejected" in w for w in warnings) == 3
     assert session.frames_received == 1
+    # the USB radio gateway's own RADIO_STATUS is not the rover's: taken unsigned
+    radio = MavCodec(ord("3"), dialect.MAV_COMP_ID_UDP_BRIDGE)
+    session.feed(radio.encode(dialect.MAVLink_radio_status_message(150, 140, 100, 10, 5, 0, 0)), 6)
+    assert session.rssi == 150
+    assert session.signature_rejected["unsigned"] == 5
     stats = session.codec.stats()
     assert stats.bytes_in == (
         stats.frame_bytes + stats.rejected_bytes + stats.garbage_bytes + stats.pending

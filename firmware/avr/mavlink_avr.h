@@ -7,11 +7,12 @@
  *   - the message table (MAVLINK_MESSAGE_CRCS: CRC extra and lengths of every message of the
  *     dialect and common.xml, 270 entries, 2160 B) that the parser looks each frame's id up
  *     in: kept whole, but in flash, behind the lookup of mavlink_avr.c (MAVLINK_GET_MSG_ENTRY);
- *   - SHA-256 constants for message signing (256 B, once per source that parses or packs):
- *     the rover neither signs nor checks signatures (rc_link leaves mavlink_status_t.signing
- *     NULL, with which the library accepts every frame unchecked anyway), so the signing code
- *     is left out (MAVLINK_NO_SIGN_PACKET, MAVLINK_NO_SIGNATURE_CHECK). The host build keeps
- *     the library's defaults; the behaviour is the same.
+ *   - the library's own signing code (and with it a 256 B SHA-256 table in every source that
+ *     parses or packs): left out (MAVLINK_NO_SIGN_PACKET, MAVLINK_NO_SIGNATURE_CHECK). rc_link
+ *     signs and checks frames itself (SIGNING.md) with its own SHA-256, table in flash
+ *     (src/rc_link_sha256.h); it leaves mavlink_status_t.signing NULL, with which the library
+ *     hands on every frame unchecked. The host build keeps the library's defaults; the
+ *     behaviour is the same.
  */
 #ifndef MAVLINK_AVR_H
 #define MAVLINK_AVR_H

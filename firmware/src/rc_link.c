@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "rc_internal.h"
+#include "rc_link_sha256.h"
 #include "rover_link.h"
 
 #define MANUAL_FULL_SCALE 1000.0f
@@ -84,14 +85,14 @@ static void sign_clock(rc_link_signing *s, uint32_t now_us) {
 /* First 6 bytes of SHA-256(key + header (10 bytes from the STX) + payload + CRC + link id +
  * timestamp): the signature of the MAVLink v2 signing spec. */
 static void signature_of(const rc_link_signing *s, const mavlink_message_t *m, uint8_t out[6]) {
-    mavlink_sha256_ctx ctx;
-    mavlink_sha256_init(&ctx);
-    mavlink_sha256_update(&ctx, s->key, RC_LINK_KEY_LEN);
-    mavlink_sha256_update(&ctx, &m->magic, MAVLINK_NUM_HEADER_BYTES);
-    mavlink_sha256_update(&ctx, _MAV_PAYLOAD(m), m->len);
-    mavlink_sha256_update(&ctx, m->ck, 2);
-    mavlink_sha256_update(&ctx, m->signature, 7);
-    mavlink_sha256_final_48(&ctx, out);
+    rc_sha256 ctx;
+    rc_sha256_init(&ctx);
+    rc_sha256_update(&ctx, s->key, RC_LINK_KEY_LEN);
+    rc_sha256_update(&ctx, &m->magic, MAVLINK_NUM_HEADER_BYTES);
+    rc_sha256_update(&ctx, _MAV_PAYLOAD(m), m->len);
+    rc_sha256_update(&ctx, m->ck, 2);
+    rc_sha256_update(&ctx, m->signature, 7);
+    rc_sha256_final48(&ctx, out);
 }
 
 static uint64_t sig_timestamp(const uint8_t *p) {

@@ -20,8 +20,8 @@ static const uint16_t RC_STREAM_PERIOD_MS[RC_LINK_STREAM_COUNT] = {
 
 /* Sign m (packed unsigned, as the library's *_encode_status leaves it) in place at now_us:
  * sets MAVLINK_IFLAG_SIGNED, recomputes the CRC over the new header, fills the 13-byte
- * signature block with our link id, next timestamp and the SHA-256 signature (rc_link.c, the
- * one translation unit with the SHA-256 code: its 256-byte constant table is RAM on the AVR). */
+ * signature block with our link id, next timestamp and the SHA-256 signature (in rc_link.c,
+ * the one translation unit with the SHA-256 code, rc_link_sha256.h). */
 void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us);
 
 #endif

@@ -1,0 +1,126 @@
+/* SHA-256 (FIPS 180-4) for rc_link's MAVLink signing, included by rc_link.c only.
+ *
+ * The generated library has one (mavlink_sha256.h), but its 256-byte constant table is a
+ * plain `static const`, which avr-gcc keeps in RAM: that alone put the HIL build over its RAM
+ * budget. Here the table is in flash on the AVR (PROGMEM, read with pgm_read_dword), in
+ * ordinary const data elsewhere. The message schedule runs in place over the 64-byte block,
+ * so the working state is the context (104 B) and a few words. Checked against pymavlink's
+ * signatures by tests/test_link_signing.c. */
+#ifndef RC_LINK_SHA256_H
+#define RC_LINK_SHA256_H
+
+#include <stdint.h>
+#include <string.h>
+
+#ifdef __AVR__
+#include <avr/pgmspace.h>
+#define RC_SHA_K(i) pgm_read_dword(&RC_SHA256_K[i])
+#define RC_SHA_FLASH PROGMEM
+#else
+#define RC_SHA_K(i) RC_SHA256_K[i]
+#define RC_SHA_FLASH
+#endif
+
+static const uint32_t RC_SHA256_K[64] RC_SHA_FLASH = {
+    0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4,
+    0xab1c5ed5, 0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe,
+    0x9bdc06a7, 0xc19bf174, 0xe49b69c1, 0xefbe4786, 0x0fc19dc6, 0x240ca1cc, 0x2de92c6f,
+    0x4a7484aa, 0x5cb0a9dc, 0x76f988da, 0x983e5152, 0xa831c66d, 0xb00327c8, 0xbf597fc7,
+    0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967, 0x27b70a85, 0x2e1b2138, 0x4d2c6dfc,
+    0x53380d13, 0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85, 0xa2bfe8a1, 0xa81a664b,
+    0xc24b8b70, 0xc76c51a3, 0xd192e819, 0xd6990624, 0xf40e3585, 0x106aa070, 0x19a4c116,
+    0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a, 0x5b9cca4f, 0x682e6ff3,
+    0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7,
+    0xc67178f2,
+};
+
+typedef struct {
+    uint32_t h[8];
+    uint8_t block[64];
+    uint32_t len; /* bytes hashed so far */
+} rc_sha256;
+
+static uint32_t rc_sha_ror(uint32_t x, unsigned n) { return (x >> n) | (x << (32u - n)); }
+
+static uint32_t rc_sha_word(const uint8_t *p) {
+    return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
+}
+
+static void rc_sha_put_word(uint8_t *p, uint32_t w) {
+    p[0] = (uint8_t)(w >> 24);
+    p[1] = (uint8_t)(w >> 16);
+    p[2] = (uint8_t)(w >> 8);
+    p[3] = (uint8_t)w;
+}
+
+/* One 64-byte block; the schedule's last 16 words live in the block itself (big endian). */
+static void rc_sha256_block(rc_sha256 *s) {
+    uint32_t v[8];
+    memcpy(v, s->h, sizeof v);
+    uint8_t *w = s->block;
+    for (uint8_t i = 0; i < 64; ++i) {
+        uint32_t x;
+        if (i < 16) {
+            x = rc_sha_word(&w[4u * i]);
+        } else {
+            const uint32_t w15 = rc_sha_word(&w[4u * ((i - 15u) & 15u)]);
+            const uint32_t w2 = rc_sha_word(&w[4u * ((i - 2u) & 15u)]);
+            const uint32_t s0 = rc_sha_ror(w15, 7) ^ rc_sha_ror(w15, 18) ^ (w15 >> 3);
+            const uint32_t s1 = rc_sha_ror(w2, 17) ^ rc_sha_ror(w2, 19) ^ (w2 >> 10);
+            x = rc_sha_word(&w[4u * (i & 15u)]) + s0 + rc_sha_word(&w[4u * ((i - 7u) & 15u)]) +
+                s1;
+            rc_sha_put_word(&w[4u * (i & 15u)], x);
+        }
+        const uint32_t e = v[4], a = v[0];
+        const uint32_t t1 = v[7] + (rc_sha_ror(e, 6) ^ rc_sha_ror(e, 11) ^ rc_sha_ror(e, 25)) +
+                            ((e & v[5]) ^ (~e & v[6])) + RC_SHA_K(i) + x;
+        const uint32_t t2 = (rc_sha_ror(a, 2) ^ rc_sha_ror(a, 13) ^ rc_sha_ror(a, 22)) +
+                            ((a & v[1]) ^ (a & v[2]) ^ (v[1] & v[2]));
+        memmove(&v[1], &v[0], 7 * sizeof v[0]);
+        v[4] += t1;
+        v[0] = t1 + t2;
+    }
+    for (uint8_t k = 0; k < 8; ++k) s->h[k] += v[k];
+}
+
+static void rc_sha256_init(rc_sha256 *s) {
+    /* assigned, not copied from a table: a table would be RAM on the AVR */
+    s->h[0] = 0x6a09e667;
+    s->h[1] = 0xbb67ae85;
+    s->h[2] = 0x3c6ef372;
+    s->h[3] = 0xa54ff53a;
+    s->h[4] = 0x510e527f;
+    s->h[5] = 0x9b05688c;
+    s->h[6] = 0x1f83d9ab;
+    s->h[7] = 0x5be0cd19;
+    s->len = 0;
+}
+
+static void rc_sha256_update(rc_sha256 *s, const void *data, uint16_t n) {
+    const uint8_t *p = (const uint8_t *)data;
+    for (uint16_t k = 0; k < n; ++k) {
+        s->block[s->len % 64u] = p[k];
+        s->len++;
+        if (s->len % 64u == 0) rc_sha256_block(s);
+    }
+}
+
+/* Finish and write the first 6 bytes of the digest (all MAVLink signing needs). */
+static void rc_sha256_final48(rc_sha256 *s, uint8_t out[6]) {
+    const uint32_t bits = s->len * 8u;
+    uint8_t at = (uint8_t)(s->len % 64u);
+    s->block[at++] = 0x80;
+    if (at > 56) {
+        memset(&s->block[at], 0, 64u - at);
+        rc_sha256_block(s);
+        at = 0;
+    }
+    memset(&s->block[at], 0, 60u - at); /* the length's high word is 0: messages < 512 MB */
+    rc_sha_put_word(&s->block[60], bits);
+    rc_sha256_block(s);
+    rc_sha_put_word(out, s->h[0]);
+    out[4] = (uint8_t)(s->h[1] >> 24);
+    out[5] = (uint8_t)(s->h[1] >> 16);
+}
+
+#endif /* RC_LINK_SHA256_H */
