@@ -76,20 +76,23 @@ class FrameLedger:
 
     ``sent`` takes what the rover wrote (and where the link put it in its byte stream, or None
     when the write was dropped whole); ``arrived`` the link's arrivals (offsets into that
-    stream); ``received`` the frames the ground decoded. A frame is lost to the model when its
-    write was dropped or any of its bytes fell in a packet the link never delivered (MAX_RT); a
-    frame delivered whole must reach the ground, byte for byte."""
+    stream); ``received`` the frames the ground decoded from those arrivals. A frame is lost to
+    the model when its write was dropped or any of its bytes fell in a packet the link never
+    delivered (MAX_RT); a frame delivered whole must be decoded from the same arrivals, byte
+    for byte. Memory stays bounded: each batch is settled when the next one comes."""
 
     def __init__(self) -> None:
         self.frames_sent = 0
         self.lost_dropped_write = 0
         self.lost_max_rt = 0
         self.delivered_whole = 0
+        self.frames_received = 0
+        self.unmodelled = 0
+        self.phantom = 0
         self._pending: deque[list[Any]] = deque()  # [start, end, frame, damaged]
         self._covered = 0  # stream offset up to which every byte arrived, or a gap was seen
-        self._expected: Counter[bytes] = Counter()
+        self._expected: Counter[bytes] = Counter()  # this batch's, until settled
         self._received: Counter[bytes] = Counter()
-        self.frames_received = 0
 
     def sent(self, data: bytes, offset: int | None) -> None:
         """The rover wrote ``data`` into the link at stream ``offset`` (None: dropped)."""
@@ -103,7 +106,8 @@ class FrameLedger:
             offset += len(f)
 
     def arrived(self, arrivals: Sequence[Arrival]) -> None:
-        """Packets the ground end received, in stream order."""
+        """Packets the ground end received, in stream order (settles the previous batch)."""
+        self.settle()
         for a in arrivals:
             if a.offset > self._covered:  # a gap: the packets in it never came
                 for p in self._pending:
@@ -121,13 +125,22 @@ class FrameLedger:
                     self._expected[frame] += 1
 
     def received(self, frames: Sequence[bytes]) -> None:
-        """Frames the ground station decoded."""
+        """Frames the ground station decoded from the last arrivals."""
         self.frames_received += len(frames)
         self._received.update(frames)
 
+    def settle(self) -> None:
+        """Compare the batch's whole deliveries with its decoded frames, then forget both."""
+        if self._expected or self._received:
+            self.unmodelled += sum((self._expected - self._received).values())
+            self.phantom += sum((self._received - self._expected).values())
+            self._expected.clear()
+            self._received.clear()
+
     def summary(self) -> dict[str, int]:
-        """Counts; ``unmodelled`` = delivered whole but never decoded (must be 0),
-        ``phantom`` = decoded but never delivered whole (must be 0)."""
+        """Counts; ``unmodelled`` = delivered whole but not decoded (must be 0),
+        ``phantom`` = decoded but not delivered whole (must be 0)."""
+        self.settle()
         return {
             "sent": self.frames_sent,
             "lost_to_modelled_radio": self.lost_dropped_write + self.lost_max_rt,
@@ -136,8 +149,8 @@ class FrameLedger:
             "in_flight_at_end": len(self._pending),
             "delivered_whole": self.delivered_whole,
             "received": self.frames_received,
-            "unmodelled": sum((self._expected - self._received).values()),
-            "phantom": sum((self._received - self._expected).values()),
+            "unmodelled": self.unmodelled,
+            "phantom": self.phantom,
         }
 
 
