@@ -9,13 +9,13 @@ void mcp2515_hil_config(mcp2515_config *c) {
     c->cnf2 = MCP2515_CNF2_500K_8MHZ;
     c->cnf3 = MCP2515_CNF3_500K_8MHZ;
     c->rollover = 1u;
-    c->mask[0] = 0x7FCu;
-    c->filter[0] = HIL_ID_DIFF_ACCEL; /* 0x104: with the mask, 0x104..0x107 */
-    c->filter[1] = HIL_ID_DIFF_ACCEL;
+    c->mask[0] = 0x7F9u; /* bits 1 and 2 free: with 0x101, the odd sample ids */
+    c->filter[0] = HIL_ID_PEND_GYRO;
+    c->filter[1] = HIL_ID_PEND_GYRO;
     c->mask[1] = 0x7FFu;
-    c->filter[2] = HIL_ID_PEND_GYRO;
-    c->filter[3] = HIL_ID_PEND_ACCEL;
-    c->filter[4] = HIL_ID_DIFF_GYRO;
+    c->filter[2] = HIL_ID_PEND_ACCEL;
+    c->filter[3] = HIL_ID_DIFF_ACCEL;
+    c->filter[4] = HIL_ID_MOTOR2;
     c->filter[5] = HIL_ID_MAVLINK_UP;
     c->caninte = MCP2515_INT_RX0 | MCP2515_INT_RX1;
 }

@@ -3,15 +3,16 @@
  * of exactly the plant->board ids, and the order of a pair of received sample frames.
  *
  * Filters (an 11-bit id passes a buffer when (id ^ filter) & mask == 0 for one of its filters,
- * DS20001801 section 4.5, table 4-2):
- *   RXB0: mask RXM0 0x7FC, filters RXF0 = RXF1 = 0x104            -> 0x104, 0x105, 0x106, 0x107
- *   RXB1: mask RXM1 0x7FF, filters RXF2 0x101, RXF3 0x102, RXF4 0x103, RXF5 0x300
- *                                                                 -> 0x101, 0x102, 0x103, 0x300
- * i.e. PEND_GYRO .. TICK and MAVLINK_UP and nothing else (the board's own ids, 0x010, 0x200,
- * 0x201, 0x301, and every other node's never wake the Mega). No single mask can take the seven
- * sample ids without 0x100, so the samples are split over both buffers, with rollover (BUKT)
- * from RXB0 into RXB1. Both buffers full means the reader fell a frame behind; the pair is
- * then put in arrival order by its sample keys (mcp2515_hil_order).
+ * DS20001801 section 4.5 and table 4-2):
+ *   RXB0: mask RXM0 0x7F9, filters RXF0 = RXF1 = 0x101          -> 0x101, 0x103, 0x105, 0x107
+ *   RXB1: mask RXM1 0x7FF, filters RXF2 0x102, RXF3 0x104, RXF4 0x106, RXF5 0x300
+ *                                                               -> 0x102, 0x104, 0x106, 0x300
+ * i.e. PEND_GYRO .. TICK and MAVLINK_UP and nothing else: the board's own ids (0x010, 0x200,
+ * 0x201, 0x301) and every other node's never wake the Mega. No single mask takes the seven
+ * sample ids without 0x100 as well, so the samples alternate between the buffers, which the
+ * plant sends in id order: a reader one frame behind finds the next frame's buffer empty.
+ * RXB0 rolls over into RXB1 when full (BUKT). Both buffers full means the reader fell behind;
+ * the pair is then put in arrival order by its sample keys (mcp2515_hil_order).
  */
 #ifndef DRV_MCP2515_HIL_H
 #define DRV_MCP2515_HIL_H
