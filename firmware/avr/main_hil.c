@@ -45,6 +45,7 @@
 #define RX_RING 8u
 
 static hil_board board; /* 2.7 KB: static, never on the stack */
+static mcp2515_frame rx_ring[RX_RING]; /* filled by INT5, drained by the main loop */
 
 /* ---- board clock ---------------------------------------------------------------------------- */
 
@@ -97,9 +98,6 @@ int main(void) {
     if (!board_boot()) halt_blinking();
     mcp2515_config cfg;
     mcp2515_hil_config(&cfg);
-    /* main never returns: the ring lives in its frame, in the size report's stack bound (the
-     * 50 % static budget has no room left beside hil_board's 2.7 KB; README) */
-    mcp2515_frame rx_ring[RX_RING];
     if (mcp2515_avr_init(&cfg, mcp2515_hil_order, rx_ring, RX_RING) != DRV_OK) halt_blinking();
 
     hil_frame pending;
