@@ -30,7 +30,10 @@ above that and well below what a changed gain does (a 1 A current limit: speed R
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
+import statistics
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -67,24 +70,43 @@ MIN_COVERAGE = 0.9
 """Share of the recorded samples of a signal the new run must also have."""
 MODE_TIME_TOL_S = 0.25
 """How far a mode change may move (SB_MOTORS comes at 10 Hz)."""
+LIVE_MODE_TIME_TOL_S = 0.4
+"""The same for a live log (clock from time_boot_ms): when a command reached the rover is not in
+the log, only when the ground sent it, and on a loaded machine the paced twin runs up to its lag
+bound (sim.live.MAX_LAG_S, 0.25 s) behind before it resynchronises, so a command can land that
+much later in rover time than its stretch's fastest delivery says; plus one SB_MOTORS period.
+An arm retried (0.5 s later) is still told apart."""
 
 
 class ResimError(ValueError):
     """The log cannot be re-flown (one line: what is missing and how to get it)."""
 
 
+LOCAL_WINDOW_S = 2.0
+"""Length of the stretches of a live log over which the clock offset is estimated on its own
+(s): a paced twin that fell behind and resynchronised (sim.live MAX_LAG_S) shifts the offset
+mid-mission, and one offset for the whole log would misplace the commands after the shift."""
+
+
 @dataclass(frozen=True)
 class ClockMap:
-    """tlog µs -> simulated µs: ``sim_us = rate * (t_us - epoch_us)``."""
+    """tlog µs -> simulated µs: ``sim_us = rate * (t_us - epoch)``, where ``epoch`` is
+    ``epoch_us`` or, for a live log, that of the LOCAL_WINDOW_S stretch ``t_us`` falls in."""
 
     epoch_us: float
     rate: float
     source: str
     """"sidecar" (exact, lockstep log) or "time_boot_ms" (estimated from the downlink)."""
+    local: tuple[tuple[int, float], ...] = ()
+    """(first t_us of a stretch, its epoch µs), ascending; empty: ``epoch_us`` throughout."""
 
     def sim_us(self, t_us: int) -> int:
         """Simulated time of a record stamped ``t_us``, µs."""
-        return round(self.rate * (t_us - self.epoch_us))
+        epoch = self.epoch_us
+        if self.local:
+            i = bisect.bisect_right([start for start, _ in self.local], t_us) - 1
+            epoch = self.local[max(i, 0)][1]
+        return round(self.rate * (t_us - epoch))
 
 
 def unwrap_ms(values: Iterable[int]) -> list[float]:
@@ -101,19 +123,37 @@ def unwrap_ms(values: Iterable[int]) -> list[float]:
 
 
 def clock_from_downlink(samples: list[tuple[int, int]]) -> ClockMap:
-    """The clock map from (t_us, time_boot_ms) of downlink frames in arrival order (pure)."""
+    """The clock map from (t_us, time_boot_ms) of downlink frames in arrival order (pure).
+
+    The log is cut into LOCAL_WINDOW_S stretches; each stretch's anchor is its fastest
+    delivery (the frame with the smallest t_us - time_boot_ms: it waited least between the
+    rover's tick and the ground's clock). The rate (a twin paced at --rate X) is the median
+    slope between successive anchors, so one resynchronisation does not pass for a rate; each
+    stretch keeps its own epoch."""
     if not samples:
         raise ResimError("no downlink frame with time_boot_ms in the log: cannot map its clock")
     t = [s[0] for s in samples]
     ms = unwrap_ms(s[1] for s in samples)
+    window_us = LOCAL_WINDOW_S * 1e6
+    groups: list[list[int]] = []
+    for i, ti in enumerate(t):
+        if not groups or ti - t[groups[-1][0]] >= window_us:
+            groups.append([i])
+        else:
+            groups[-1].append(i)
     rate = 1.0
-    span_us = t[-1] - t[0]
-    if span_us >= 10e6:
-        fitted = (ms[-1] - ms[0]) * 1000.0 / span_us
+    anchors = [min(g, key=lambda i: t[i] - 1000.0 * ms[i]) for g in groups]
+    slopes = [
+        (ms[b] - ms[a]) * 1000.0 / (t[b] - t[a])
+        for a, b in itertools.pairwise(anchors)
+        if t[b] > t[a]
+    ]
+    if len(slopes) >= 2:
+        fitted = statistics.median(slopes)
         if abs(fitted - 1.0) > 0.01:  # below that it is wall-clock jitter, not a rate
             rate = fitted
-    epoch = min(ti - 1000.0 * mi / rate for ti, mi in zip(t, ms, strict=True))
-    return ClockMap(epoch, rate, "time_boot_ms")
+    local = tuple((t[g[0]], min(t[i] - 1000.0 * ms[i] / rate for i in g)) for g in groups)
+    return ClockMap(min(e for _, e in local), rate, "time_boot_ms", local)
 
 
 def _decode(records: Iterable[TlogRecord]) -> list[tuple[int, Message]]:
@@ -192,10 +232,13 @@ def _in_window(modes: list[tuple[float, int]], recorded: Telemetry) -> list[tupl
 
 
 def compare(
-    recorded: Telemetry, new: Telemetry, thresholds: dict[str, float] | None = None
+    recorded: Telemetry,
+    new: Telemetry,
+    thresholds: dict[str, float] | None = None,
+    mode_tol_s: float = MODE_TIME_TOL_S,
 ) -> dict[str, Any]:
     """RMS and max difference per signal on the samples both runs have, coverage, mode
-    changes, and the verdict (pure)."""
+    changes (each within ``mode_tol_s``), and the verdict (pure)."""
     th = {**THRESHOLDS, **(thresholds or {})}
     out: dict[str, Any] = {"signals": {}, "ok": True}
     for name, rec in recorded.signals.items():
@@ -232,12 +275,12 @@ def compare(
             default=0.0)
         if rec_seq == new_seq else None
     )  # fmt: skip
-    modes_ok = shift is not None and shift <= MODE_TIME_TOL_S
+    modes_ok = shift is not None and shift <= mode_tol_s
     out["modes"] = {
         "recorded": [{"t_s": t / 1000.0, "mode": m} for t, m in recorded.modes],
         "new": [{"t_s": t / 1000.0, "mode": m} for t, m in new_modes],
         "max_shift_s": shift,
-        "tolerance_s": MODE_TIME_TOL_S,
+        "tolerance_s": mode_tol_s,
         "ok": modes_ok,
     }
     out["ok"] = out["ok"] and modes_ok
@@ -340,7 +383,8 @@ def resim(
     result = run_scenario(sc, wrap_operator=use_recording)
     recorded = extract_telemetry(m for _, m in down)
     new = extract_telemetry(ground.received)
-    report = compare(recorded, new, thresholds)
+    tol = MODE_TIME_TOL_S if clock.source == "sidecar" else LIVE_MODE_TIME_TOL_S
+    report = compare(recorded, new, thresholds, tol)
     rec_frames = [r.frame for r in log.downlink]
     same = sum(a == b for a, b in zip(rec_frames, ground.frames_down, strict=False))
     return {

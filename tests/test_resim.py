@@ -155,3 +155,16 @@ def test_resim_refuses_in_one_line(demo_log, tmp_path, capsys):
         assert main(args) == 2, args
         err = capsys.readouterr().err
         assert what in err and err.count("\n") == 1, (args, err)
+
+
+def test_a_live_logs_clock_follows_a_twin_that_fell_behind_and_resynchronised():
+    # frames every 40 ms; at 5 s the paced twin lost 0.25 s (a resync): its clock jumps behind
+    samples = []
+    for k in range(250):
+        t_sim_ms = 40 * k
+        lag_us = 250_000 if t_sim_ms >= 5000 else 0
+        samples.append((1_000_000_000 + 1000 * t_sim_ms + lag_us + 3000, t_sim_ms))
+    clock = clock_from_downlink(samples)
+    before, after = samples[50][0], samples[200][0]
+    assert clock.sim_us(before) == pytest.approx(50 * 40_000, abs=1)
+    assert clock.sim_us(after) == pytest.approx(200 * 40_000, abs=1)  # not 0.25 s late
