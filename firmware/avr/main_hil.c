@@ -61,8 +61,8 @@ static void clock_init(void) {
     TIMSK1 = _BV(TOIE1);
 }
 
-/* Microseconds since boot, modulo 2^32 (the 16-bit overflow count wraps every 4.5 min; the
- * board only ever takes differences over far shorter spans than that). */
+/* Microseconds since boot, modulo 2^32 like t_us (counts x 4 wraps with it: the board only
+ * takes differences). */
 static uint32_t now_us(void) {
     const uint8_t sreg = SREG;
     cli();

@@ -1,7 +1,8 @@
 /* MCP2515 CAN controller (avr/drivers/drv_mcp2515, drv_mcp2515_hil): the exact SPI traffic of
  * reset + configuration, send and receive against golden sequences written from the datasheet
- * (DS20001801: SPI instructions table 12-1, register map table 11-1, SIDH/SIDL layout register
- * 4-4/4-5, READ STATUS figure 12-8), against a fake chip on the spi_bus interface that models
+ * (DS20001801: SPI instructions table 12-1, register map table 11-1, SIDH/SIDL layout registers
+ * 3-3/3-4 and 4-4/4-5, READ STATUS section 12.8), against a fake chip on the spi_bus interface
+ * that models
  * the register file, the write protection of configuration mode, the three TX and two RX
  * buffers, acceptance filtering with masks (section 4.5, including the EID mask bits applying
  * to data bytes 0 and 1 of standard frames), rollover (BUKT), the overflow flags and the
@@ -60,8 +61,8 @@ static uint8_t alias(uint8_t a) {
 static uint8_t opmode(const fake_chip *c) { return c->reg[R_CANSTAT] & 0xE0u; }
 
 static void chip_reset(fake_chip *c) {
-    /* filters and masks are undefined after reset (table 11-2): garbage, so a driver that
-     * leaves one unwritten filters on it */
+    /* filters and masks are undefined after reset (reset value x in the register map):
+     * garbage, so a driver that leaves one unwritten filters on it */
     for (int a = 0; a < 0x28; ++a) c->reg[a] = 0xA5u;
     for (int a = 0x28; a < 128; ++a) c->reg[a] = 0x00u;
     c->reg[R_TEC] = c->reg[R_REC] = 0;
@@ -84,7 +85,8 @@ static void reg_write(fake_chip *c, uint8_t a, uint8_t v) {
     c->reg[a] = v;
     if (a == R_CANCTRL) {
         const uint8_t req = v & 0xE0u;
-        if (!(c->refuse_normal && req != 0x80u)) c->reg[R_CANSTAT] = (uint8_t)((c->reg[R_CANSTAT] & 0x1Fu) | req);
+        if (!(c->refuse_normal && req != 0x80u))
+            c->reg[R_CANSTAT] = (uint8_t)((c->reg[R_CANSTAT] & 0x1Fu) | req);
     }
 }
 
@@ -105,7 +107,8 @@ static uint8_t rx_status_byte(const fake_chip *c) {
     if (b < 0) return s;
     const uint8_t sidl = c->reg[0x62 + 0x10 * b];
     const uint8_t ext = (sidl & 0x08u) ? 1u : 0u;
-    const uint8_t rtr = ext ? (c->reg[0x65 + 0x10 * b] & 0x40u ? 1u : 0u) : (sidl & 0x10u ? 1u : 0u);
+    const uint8_t dlc = c->reg[0x65 + 0x10 * b];
+    const uint8_t rtr = ext ? (dlc & 0x40u ? 1u : 0u) : (sidl & 0x10u ? 1u : 0u);
     s |= (uint8_t)(ext << 4 | rtr << 3);
     const uint8_t ctrl = c->reg[R_RXB0CTRL + 0x10 * b];
     s |= b == 0 ? (uint8_t)(ctrl & 0x01u) : (uint8_t)(ctrl & 0x07u);
@@ -227,7 +230,7 @@ static void load_rx(fake_chip *c, int b, uint8_t filhit, uint16_t id, int ext, i
     c->reg[R_CANINTF] |= (uint8_t)(1u << b);
 }
 
-/* A frame on the bus: where the chip puts it (section 4.2, figure 4-2): 0 RXB0, 1 RXB1, -1 not
+/* A frame on the bus: where the chip puts it (section 4.2, receive buffers): 0 RXB0, 1 RXB1, -1 not
  * accepted, -2 accepted but lost (RXnOVR set). Nothing is received outside normal mode. */
 static int deliver(fake_chip *c, uint16_t id, int ext, int rtr, const uint8_t *d, uint8_t dlc) {
     if (opmode(c) != 0x00u) return -1;
@@ -285,7 +288,8 @@ static int int_low(const fake_chip *c) { return (c->reg[R_CANINTE] & c->reg[R_CA
 
 static void assert_log(const fake_chip *c, const uint32_t *want, size_t n) {
     for (size_t k = 0; k < n && k < c->n; ++k) {
-        if (c->ev[k] != want[k]) fail_msg("bus event %zu: got 0x%05x, want 0x%05x", k, c->ev[k], want[k]);
+        if (c->ev[k] != want[k])
+            fail_msg("bus event %zu: got 0x%05x, want 0x%05x", k, c->ev[k], want[k]);
     }
     assert_int_equal(c->n, n);
 }
@@ -317,7 +321,8 @@ static const uint32_t GOLDEN_INIT[] = {
     SEL, MOSI(0x03), MOSI(0x0E), MOSI(0), DES,    /* READ CANSTAT: OPMOD 000? */
 };
 
-static void test_init_sends_the_datasheet_sequence_and_leaves_the_chip_in_normal_mode(void **state) {
+static void test_init_sends_the_datasheet_sequence_and_leaves_the_chip_in_normal_mode(
+    void **state) {
     (void)state;
     fake_chip c;
     chip_init(&c);
@@ -397,7 +402,8 @@ static void test_bit_timing_is_exactly_500_kbit_at_8_mhz_sampled_at_75_percent(v
     /* section 5.3 rules: PS2 of 1 TQ, SJW 2 > PS2 ... refused */
     assert_int_equal(mcp2515_timing_of(8000000u, 0x00, 0x91, 0x00, &t), DRV_ERR_DEVICE);
     assert_int_equal(mcp2515_timing_of(8000000u, 0xC0, 0x91, 0x01, &t), DRV_ERR_DEVICE);
-    assert_int_equal(mcp2515_timing_of(8000000u, 0x00, 0x11, 0x01, &t), DRV_ERR_DEVICE); /* BTLMODE 0 */
+    /* BTLMODE 0 */
+    assert_int_equal(mcp2515_timing_of(8000000u, 0x00, 0x11, 0x01, &t), DRV_ERR_DEVICE);
     /* 125 kbit/s at 8 MHz, BRP 3: 8 MHz / (2 * 4 * 8) exactly */
     assert_int_equal(mcp2515_timing_of(8000000u, 0x03, 0x91, 0x01, &t), DRV_OK);
     assert_int_equal(t.bitrate_bps, 125000u);

@@ -34,7 +34,9 @@ uint8_t mcp2515_read_reg(const spi_bus *bus, uint8_t addr) {
     return v;
 }
 
-static void write_reg(const spi_bus *bus, uint8_t addr, uint8_t v) { mcp2515_write(bus, addr, &v, 1); }
+static void write_reg(const spi_bus *bus, uint8_t addr, uint8_t v) {
+    mcp2515_write(bus, addr, &v, 1);
+}
 
 void mcp2515_bit_modify(const spi_bus *bus, uint8_t addr, uint8_t mask, uint8_t value) {
     begin(bus, MCP2515_SPI_BIT_MODIFY);

@@ -2,7 +2,7 @@
  * Microchip MCP2515 stand-alone CAN controller, register level, over an spi_bus (drv_bus.h).
  * Datasheet: MCP2515 Stand-Alone CAN Controller with SPI Interface, DS20001801 (J). Every
  * register address below is from its register map (table 11-1); the SPI instruction set is
- * its table 12-1; bit layouts are those of its register figures, cited by number.
+ * its table 12-1; bit layouts are those of its register descriptions, cited by number.
  *
  * SPI mode 0 (or 3), MSB first, up to 10 MHz; one instruction per chip-select cycle: CS low,
  * the instruction byte, its address / data bytes, CS high. Sequential READ and WRITE
@@ -25,15 +25,15 @@
 #define MCP2515_SPI_READ 0x03u        /* 0x03, address, data out ... */
 #define MCP2515_SPI_WRITE 0x02u       /* 0x02, address, data in ... */
 #define MCP2515_SPI_BIT_MODIFY 0x05u  /* 0x05, address, mask, data */
-#define MCP2515_SPI_READ_STATUS 0xA0u /* figure 12-8: the byte below, repeated */
-#define MCP2515_SPI_RX_STATUS 0xB0u   /* figure 12-9 */
+#define MCP2515_SPI_READ_STATUS 0xA0u /* section 12.8: the byte below, repeated */
+#define MCP2515_SPI_RX_STATUS 0xB0u   /* section 12.9 */
 #define MCP2515_SPI_LOAD_TX 0x40u     /* 0100 0abc: 0x40 TXB0SIDH, 0x42 TXB1SIDH, 0x44 TXB2SIDH
                                        * (+1: start at TXBnD0) */
 #define MCP2515_SPI_RTS 0x80u         /* 1000 0nnn: bit n requests TXBn */
 #define MCP2515_SPI_READ_RX 0x90u     /* 1001 0nm0: 0x90 RXB0SIDH, 0x94 RXB1SIDH (+2: RXBnD0) */
 
 /* ---- registers (table 11-1) --------------------------------------------------------------- */
-#define MCP2515_RXF0SIDH 0x00u /* RXFnSIDH: n = 0..2 at 0x00, 0x04, 0x08; 3..5 at 0x10, 0x14, 0x18 */
+#define MCP2515_RXF0SIDH 0x00u /* RXFnSIDH: n 0..2 at 0x00, 0x04, 0x08; 3..5 at 0x10, 0x14, 0x18 */
 #define MCP2515_RXF3SIDH 0x10u
 #define MCP2515_BFPCTRL 0x0Cu
 #define MCP2515_TXRTSCTRL 0x0Du
@@ -90,12 +90,12 @@
 #define MCP2515_RXM_ANY 0x60u     /* masks and filters off: receive everything */
 #define MCP2515_RXB0_BUKT 0x04u   /* RXB0 full: a frame it accepts rolls over into RXB1 */
 /* SIDL of a buffer (registers 3-4, 4-5): SID2:0 bits 7:5, SRR 4 (RX: remote), IDE 3,
- * EID17:16 1:0. DLC (registers 3-7, 4-8): RTR 6, DLC3:0. RXFnSIDL (register 4-7): EXIDE 3. */
+ * EID17:16 1:0. DLC (registers 3-7, 4-8): RTR 6, DLC3:0. RXFnSIDL (register 4-11): EXIDE 3. */
 #define MCP2515_SIDL_IDE 0x08u
 #define MCP2515_SIDL_SRR 0x10u
 #define MCP2515_DLC_RTR 0x40u
 
-/* READ STATUS byte (figure 12-8) */
+/* READ STATUS byte (section 12.8) */
 #define MCP2515_STAT_RX0IF 0x01u
 #define MCP2515_STAT_RX1IF 0x02u
 #define MCP2515_STAT_TX0REQ 0x04u
@@ -180,7 +180,8 @@ void mcp2515_read(const spi_bus *bus, uint8_t addr, uint8_t *data, uint8_t n);
 uint8_t mcp2515_read_reg(const spi_bus *bus, uint8_t addr);
 void mcp2515_bit_modify(const spi_bus *bus, uint8_t addr, uint8_t mask, uint8_t value);
 uint8_t mcp2515_read_status(const spi_bus *bus); /* MCP2515_STAT_* */
-uint8_t mcp2515_rx_status(const spi_bus *bus);   /* figure 12-9 */
+/* RX STATUS (section 12.9): bits 7:6 buffers full, 4:3 frame type, 2:0 filter hit */
+uint8_t mcp2515_rx_status(const spi_bus *bus);
 
 /* Standard id <-> SIDH, SIDL (IDE 0). */
 void mcp2515_sid_encode(uint16_t id, uint8_t *sidh, uint8_t *sidl);

@@ -46,7 +46,8 @@ static void int_restore(uint8_t was) { EIMSK |= was; }
 int mcp2515_avr_init(const mcp2515_config *c, mcp2515_avr_order_fn order, mcp2515_frame *buf,
                      uint8_t ring_len) {
     EIMSK &= (uint8_t)~_BV(INT5);
-    if (ring_len < 2u || ring_len > 128u || (ring_len & (ring_len - 1u)) != 0u) return DRV_ERR_DEVICE;
+    if (ring_len < 2u || ring_len > 128u || (ring_len & (ring_len - 1u)) != 0u)
+        return DRV_ERR_DEVICE;
     ring = buf;
     ring_mask = (uint8_t)(ring_len - 1u);
     ring_head = ring_tail = 0;

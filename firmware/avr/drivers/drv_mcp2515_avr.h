@@ -1,6 +1,6 @@
 /*
  * The MCP2515 CAN controller on the Mega's SPI (drv_spi_avr.h: SCK 52, MOSI 51, MISO 50, the
- * NRF24's 8 MHz, mode 0; the MCP2515 takes up to 10 MHz, DS20001801 table 13-5):
+ * NRF24's 8 MHz, mode 0; the MCP2515 takes up to 10 MHz, DS20001801's SPI timing):
  *   CS  = pin 48 (PL1), driven high before it becomes an output;
  *   INT = pin 3 (PE5, INT5), input with pull-up; the chip holds it low while an enabled
  *         CANINTF flag (RX0IF / RX1IF here) is set, so the interrupt is level-triggered (low
