@@ -9,13 +9,10 @@ frame filters (``bridge.frames.FrameFilter``, whole samples up, a stream down), 
 HEARTBEAT, arm command, MANUAL_CONTROL at 25 Hz), the battery estimator and the mission log
 (``MissionLogWriter``, a real file).
 
-Why lockstep, without Zenoh pacing: the ground station's clocks (25 Hz commands, 3.5 s link
-loss, 10 s battery debounce) are wall-clock based live; compressing a 60-minute mission into a
-CI-length run at ``rate > 1`` would shrink them against the rover's 0.5 s failsafe and the test
-would measure the compression. In lockstep ground and rover share one simulated clock, so every
-timing stays exact at any speed. ``--rate X`` paces the loop at X times real time (0: flat out)
-for an endurance run in wall time; the Zenoh legs themselves are exercised by the live fault
-tests (``tests/test_fault_*.py``).
+Lockstep, not Zenoh-paced: live, the ground station's clocks (25 Hz commands, 3.5 s link
+loss, 10 s battery debounce) are wall-clock; compressed into a CI-length run they would shrink
+against the rover's 0.5 s failsafe. In lockstep both share one simulated clock, exact at any
+speed (README "Faults"). ``--rate X`` paces it at X times real time (0: flat out).
 
 Figures: ``memory_growth_pct`` (the process's resident set, VmRSS, median of the last three
 samples against the median of the first three after warm-up), ``frames_lost_unmodelled``
@@ -402,21 +399,12 @@ def run_soak(
 
 
 def _toml(d: dict[str, Any]) -> str:
-    def val(v: Any) -> str:
-        return json.dumps(v)  # numbers and nested lists of numbers read the same in TOML
-
-    return "".join(f"{k} = {val(v)}\n" for k, v in d.items())
+    # numbers and nested lists of numbers read the same in JSON and TOML
+    return "".join(f"{k} = {json.dumps(v)}\n" for k, v in d.items())
 
 
-def _fly(
-    sc: Any,
-    twin: Any,
-    pilot: Any,
-    station: Any,
-    t_cut: float,
-    rate: float,
-    progress: Callable[[float], None] | None,
-) -> dict[str, Any]:
+def _fly(sc: Any, twin: Any, pilot: Any, station: Any, t_cut: float, rate: float,
+         progress: Callable[[float], None] | None) -> dict[str, Any]:  # fmt: skip
     from sim.firmware import default_params
 
     n_ticks = round(sc.duration / twin.tick_s)
@@ -456,7 +444,12 @@ def _fly(
     growth = memory_growth_pct([s for s in rss if s[0] <= t_cut], warmup)
     link = pilot.link_summary()
     frames = link["frames"]
-    gs = station.summary()
+    rss_mb = {"start": rss[0][1] / 2**20,
+              "after_warmup": next((r for t, r in rss if t >= warmup), rss[-1][1]) / 2**20,
+              "end": rss[-1][1] / 2**20, "warmup_s": warmup, "samples": len(rss)}  # fmt: skip
+    gcs = {"frames_down": station.frames_down, "frames_up": station.frames_up,
+           "foreign_frames": station.foreign_frames, "events": len(station.events),
+           "session_frames_missing": station.session.frames_missing}  # fmt: skip
     return {
         "sim_minutes": mission_s / 60.0,
         "sim_seconds_total": twin.now,
@@ -464,13 +457,7 @@ def _fly(
         "realtime_factor": twin.now / wall if wall > 0 else None,
         "rate": rate,
         "memory_growth_pct": growth,
-        "rss_mb": {
-            "start": rss[0][1] / 2**20,
-            "after_warmup": next((r for t, r in rss if t >= warmup), rss[-1][1]) / 2**20,
-            "end": rss[-1][1] / 2**20,
-            "warmup_s": warmup,
-            "samples": len(rss),
-        },
+        "rss_mb": rss_mb,
         "frames_lost_unmodelled": frames["unmodelled"],
         "frames_phantom": frames["phantom"],
         "frames": frames,
@@ -483,14 +470,7 @@ def _fly(
             "bounds": stop_bounds(stop.speed_at_cut, params, sc.drive.command_period, twin.tick_s),
         },
         "gcs_link_lost_after_cut_s": None if link_lost_at is None else link_lost_at - t_cut,
-        "gcs": {
-            "frames_down": station.frames_down,
-            "frames_up": station.frames_up,
-            "foreign_frames": station.foreign_frames,
-            "session_frames_missing": station.session.frames_missing,
-            "events": len(station.events),
-            "mode": gs.get("mode"),
-        },
+        "gcs": gcs,
         "radio_down": link["radio_down"],
         "bridge_down": link["bridge_down"],
         "firmware_modes": [{"t": t, "mode": m} for t, m in pilot.mode_changes],
