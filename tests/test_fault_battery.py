@@ -29,7 +29,7 @@ from sim.twin import Twin
 PACK = PackParams(cell_capacity_ah=0.175)
 CUTOFF_V = PACK.cells_series * PACK.ocv_cell_v[0]
 """The pack's cut-off: its empty point, 3.2 V per cell (SoC 0 of the OCV table)."""
-FIGURES = Path("out") / "faults"
+FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
 
 
 class RecordingEstimator:

@@ -14,7 +14,7 @@ from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from spherebench.bench_soak import StopFigures, stop_after_cut, stop_bounds
 
-FIGURES = Path("out") / "faults"
+FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
 
 
 @pytest.fixture(scope="module")
