@@ -2,10 +2,10 @@
  *
  * The generated library has one (mavlink_sha256.h), but its 256-byte constant table is a
  * plain `static const`, which avr-gcc keeps in RAM: that alone put the HIL build over its RAM
- * budget. Here the table is in flash on the AVR (PROGMEM, read with pgm_read_dword), in
- * ordinary const data elsewhere. The message schedule runs in place over the 64-byte block,
- * so the working state is the context (104 B) and a few words. Checked against pymavlink's
- * signatures by tests/test_link_signing.c. */
+ * budget; and in simavr it gives wrong digests on the ATmega2560 (62 zero bytes: 57f604c8f795..,
+ * FIPS 180-4: 1ebb2bdc5ce0..). Here the table is in flash on the AVR (PROGMEM, read with
+ * pgm_read_dword), in ordinary const data elsewhere. Checked against pymavlink's signatures by
+ * tests/test_link_signing.c (host) and in simavr. */
 #ifndef RC_LINK_SHA256_H
 #define RC_LINK_SHA256_H
 
@@ -16,7 +16,10 @@
 #include <avr/pgmspace.h>
 #define RC_SHA_K(i) pgm_read_dword(&RC_SHA256_K[i])
 #define RC_SHA_FLASH PROGMEM
+/* the block function at -O2 inside the -Os build: 15 % fewer cycles (simavr) */
+#define RC_SHA_OPT __attribute__((optimize("O2")))
 #else
+#define RC_SHA_OPT
 #define RC_SHA_K(i) RC_SHA256_K[i]
 #define RC_SHA_FLASH
 #endif
@@ -40,8 +43,6 @@ typedef struct {
     uint32_t len; /* bytes hashed so far */
 } rc_sha256;
 
-static uint32_t rc_sha_ror(uint32_t x, unsigned n) { return (x >> n) | (x << (32u - n)); }
-
 static uint32_t rc_sha_word(const uint8_t *p) {
     return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
 }
@@ -53,34 +54,61 @@ static void rc_sha_put_word(uint8_t *p, uint32_t w) {
     p[3] = (uint8_t)w;
 }
 
-/* One 64-byte block; the schedule's last 16 words live in the block itself (big endian). */
-static void rc_sha256_block(rc_sha256 *s) {
-    uint32_t v[8];
-    memcpy(v, s->h, sizeof v);
-    uint8_t *w = s->block;
+/* 32-bit rotations as byte moves plus at most three 1-bit steps: avr-gcc turns a rotation
+ * by other amounts into two bit-shift loops (about 160 cycles instead of about 20). */
+static inline uint32_t rc_r1(uint32_t x) { return (x >> 1) | (x << 31); }
+static inline uint32_t rc_l1(uint32_t x) { return (x << 1) | (x >> 31); }
+static inline uint32_t rc_r8(uint32_t x) { return (x >> 8) | (x << 24); }
+static inline uint32_t rc_r16(uint32_t x) { return (x >> 16) | (x << 16); }
+static inline uint32_t rc_r24(uint32_t x) { return (x << 8) | (x >> 24); }
+static inline uint32_t rc_s1(uint32_t x) { return x >> 1; }
+
+static inline uint32_t rc_big_sigma0(uint32_t a) { /* ror 2 ^ ror 13 ^ ror 22 */
+    return rc_r1(rc_r1(a)) ^ rc_l1(rc_l1(rc_l1(rc_r16(a)))) ^ rc_l1(rc_l1(rc_r24(a)));
+}
+static inline uint32_t rc_big_sigma1(uint32_t e) { /* ror 6 ^ ror 11 ^ ror 25 */
+    return rc_l1(rc_l1(rc_r8(e))) ^ rc_r1(rc_r1(rc_r1(rc_r8(e)))) ^ rc_r1(rc_r24(e));
+}
+static inline uint32_t rc_small_sigma0(uint32_t x) { /* ror 7 ^ ror 18 ^ shr 3 */
+    return rc_l1(rc_r8(x)) ^ rc_r1(rc_r1(rc_r16(x))) ^ rc_s1(rc_s1(rc_s1(x)));
+}
+static inline uint32_t rc_small_sigma1(uint32_t x) { /* ror 17 ^ ror 19 ^ shr 10 */
+    return rc_r1(rc_r16(x)) ^ rc_r1(rc_r1(rc_r1(rc_r16(x)))) ^ rc_s1(rc_s1(x >> 8));
+}
+
+/* One 64-byte block (the schedule's last 16 words in w, a ring). */
+static void RC_SHA_OPT rc_sha256_block(rc_sha256 *s) {
+    uint32_t w[16];
+    for (uint8_t i = 0; i < 16; ++i) w[i] = rc_sha_word(&s->block[4u * i]);
+    uint32_t a = s->h[0], b = s->h[1], c = s->h[2], d = s->h[3];
+    uint32_t e = s->h[4], f = s->h[5], g = s->h[6], h = s->h[7];
     for (uint8_t i = 0; i < 64; ++i) {
         uint32_t x;
         if (i < 16) {
-            x = rc_sha_word(&w[4u * i]);
+            x = w[i];
         } else {
-            const uint32_t w15 = rc_sha_word(&w[4u * ((i - 15u) & 15u)]);
-            const uint32_t w2 = rc_sha_word(&w[4u * ((i - 2u) & 15u)]);
-            const uint32_t s0 = rc_sha_ror(w15, 7) ^ rc_sha_ror(w15, 18) ^ (w15 >> 3);
-            const uint32_t s1 = rc_sha_ror(w2, 17) ^ rc_sha_ror(w2, 19) ^ (w2 >> 10);
-            x = rc_sha_word(&w[4u * (i & 15u)]) + s0 + rc_sha_word(&w[4u * ((i - 7u) & 15u)]) +
-                s1;
-            rc_sha_put_word(&w[4u * (i & 15u)], x);
+            const uint32_t w15 = w[(i - 15u) & 15u], w2 = w[(i - 2u) & 15u];
+            x = w[i & 15u] += rc_small_sigma0(w15) + w[(i - 7u) & 15u] + rc_small_sigma1(w2);
         }
-        const uint32_t e = v[4], a = v[0];
-        const uint32_t t1 = v[7] + (rc_sha_ror(e, 6) ^ rc_sha_ror(e, 11) ^ rc_sha_ror(e, 25)) +
-                            ((e & v[5]) ^ (~e & v[6])) + RC_SHA_K(i) + x;
-        const uint32_t t2 = (rc_sha_ror(a, 2) ^ rc_sha_ror(a, 13) ^ rc_sha_ror(a, 22)) +
-                            ((a & v[1]) ^ (a & v[2]) ^ (v[1] & v[2]));
-        memmove(&v[1], &v[0], 7 * sizeof v[0]);
-        v[4] += t1;
-        v[0] = t1 + t2;
+        const uint32_t t1 = h + rc_big_sigma1(e) + ((e & f) ^ (~e & g)) + RC_SHA_K(i) + x;
+        const uint32_t t2 = rc_big_sigma0(a) + ((a & b) ^ (a & c) ^ (b & c));
+        h = g;
+        g = f;
+        f = e;
+        e = d + t1;
+        d = c;
+        c = b;
+        b = a;
+        a = t1 + t2;
     }
-    for (uint8_t k = 0; k < 8; ++k) s->h[k] += v[k];
+    s->h[0] += a;
+    s->h[1] += b;
+    s->h[2] += c;
+    s->h[3] += d;
+    s->h[4] += e;
+    s->h[5] += f;
+    s->h[6] += g;
+    s->h[7] += h;
 }
 
 static void rc_sha256_init(rc_sha256 *s) {
