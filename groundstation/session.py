@@ -60,7 +60,7 @@ from protocol.codec import (
     dialect,
     manual_control_from,
 )
-from protocol.signing import REJECT_REASONS, TIMESTAMP_UNITS_PER_S
+from protocol.signing import REJECT_REASONS, REJECT_TEXT, SigningClock
 
 HEARTBEAT_PERIOD_S = 1.0
 MANUAL_PERIOD_S = 0.04
@@ -186,7 +186,8 @@ class GcsSession:
                 signing_timestamp,
                 allow_unsigned=frozenset({dialect.MAVLINK_MSG_ID_RADIO_STATUS}),
             )
-        self._sign_t0: tuple[float, int] | None = None  # (first tick's now_s, its timestamp)
+        signing = self.codec.signing
+        self._sign_clock = None if signing is None else SigningClock(signing)
         self._rejects_seen = dict.fromkeys(REJECT_REASONS, 0)
         self._events: list[SessionEvent] = []
         self._hb_k = 0
@@ -224,7 +225,8 @@ class GcsSession:
         if inp is None:
             inp = _NEUTRAL
         out = bytearray()
-        self._signing_clock(now_s)
+        if self._sign_clock is not None:
+            self._sign_clock.tick(now_s)
         self._update_link(now_s)
         if self._hb_t0 is None:
             self._hb_t0 = now_s
@@ -242,15 +244,6 @@ class GcsSession:
         else:
             self._manual_t0 = None
         return bytes(out)
-
-    def _signing_clock(self, now_s: float) -> None:
-        state = self.codec.signing
-        if state is None:
-            return
-        if self._sign_t0 is None:
-            self._sign_t0 = (now_s, state.timestamp)
-        t0, ts0 = self._sign_t0
-        state.advance(ts0 + math.floor((now_s - t0) * TIMESTAMP_UNITS_PER_S))
 
     def _edges(self, now_s: float, inp: OperatorInput) -> None:
         if inp.estop:
@@ -342,14 +335,9 @@ class GcsSession:
         return msgs
 
     def _signing_events(self, now_s: float) -> None:
-        why = {
-            "unsigned": "unsigned (a sender without signing, or signing off on the rover)",
-            "bad_signature": "signed with another key (a stranger, or the wrong key file)",
-            "replay": "old or repeated signing timestamp (a replay)",
-        }
         for reason, n in self.codec.signature_rejects.items():
             if n and not self._rejects_seen[reason]:
-                self._event(now_s, "warning", f"downlink frames rejected: {why[reason]}")
+                self._event(now_s, "warning", f"downlink frames rejected: {REJECT_TEXT[reason]}")
             self._rejects_seen[reason] = n
 
     def on_message(self, msg: Message, now_s: float) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import math
 import os
 import stat
 from dataclasses import dataclass
@@ -38,6 +39,13 @@ REJECT_REASONS = (UNSIGNED, BAD_SIGNATURE, REPLAY)
 """Why a frame is refused: no signature block; a signature not made with our key; a timestamp
 not newer than its stream's last (a replayed frame), or a new stream more than a minute behind
 ours."""
+
+REJECT_TEXT = {
+    UNSIGNED: "unsigned (a sender without signing, or signing off on the rover)",
+    BAD_SIGNATURE: "signed with another key (a stranger, or the wrong key file)",
+    REPLAY: "old or repeated signing timestamp (a replay)",
+}
+"""For the operator: each reason, and what usually causes it."""
 
 
 class SigningKeyError(ValueError):
@@ -118,6 +126,22 @@ class SigningState:
             self._streams[key] = _Stream(t)
         self.advance(t)
         return OK
+
+
+class SigningClock:
+    """Runs a SigningState's timestamp on with a monotonic clock (s): from the timestamp it has
+    at the first reading, plus the time elapsed since (never back: SigningState.advance)."""
+
+    def __init__(self, state: SigningState) -> None:
+        self.state = state
+        self._t0: tuple[float, int] | None = None  # (first now_s, the timestamp then)
+
+    def tick(self, now_s: float) -> None:
+        """Bring the timestamp to ``now_s`` on the caller's clock, s."""
+        if self._t0 is None:
+            self._t0 = (now_s, self.state.timestamp)
+        t0, ts0 = self._t0
+        self.state.advance(ts0 + math.floor((now_s - t0) * TIMESTAMP_UNITS_PER_S))
 
 
 # --- key files (the I/O edge) ------------------------------------------------------------
