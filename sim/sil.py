@@ -41,6 +41,18 @@ _SRC = {name: i for i, name in enumerate(OUTPUT_FLOATS)}
 
 
 ARM_RETRY_S = 0.5
+ROVER_SIGNING_LINK_ID = 1
+"""The link id the rover signs its own frames with (the ground station's are 0)."""
+
+
+def _signing_key(path: str) -> bytes | None:
+    """The key of ``[firmware] signing_key_file`` (protocol.signing.load_key_file: one-line
+    SigningKeyError when unusable), None when signing is off."""
+    if not path:
+        return None
+    from protocol.signing import load_key_file
+
+    return load_key_file(path)
 
 
 class GroundLink(Protocol):
@@ -66,14 +78,26 @@ class ScriptedOperator:
     MAV_CMD_COMPONENT_ARM_DISARM every 0.5 s until the rover acknowledges it."""
 
     def __init__(
-        self, reference: Schedule, command_period_s: float, lateral_limit_rad: float, target: int
+        self,
+        reference: Schedule,
+        command_period_s: float,
+        lateral_limit_rad: float,
+        target: int,
+        signing_key: bytes | None = None,
     ) -> None:
+        """``signing_key``: sign every frame (MAVLink v2, link 0) with it, the timestamp kept
+        on simulated time (10 µs units since t = 0), so a run stays reproducible."""
         self.reference = reference
         self.period = command_period_s
         self.lateral_limit = lateral_limit_rad
         self.target = target
         self.mav = mavlink.MAVLink(None, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
         self.mav.robust_parsing = True
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = 1
+            self.mav.signing.sign_outgoing = True
         self._next_manual = 0.0
         self._next_heartbeat = 0.0
         self._next_arm = 0.0
@@ -86,6 +110,8 @@ class ScriptedOperator:
     def to_rover(self, now: float) -> bytes:
         """What the ground station sends at ``now`` (s)."""
         mav, out = self.mav, bytearray()
+        if mav.signing.sign_outgoing:  # never behind the rover's clock (replay window)
+            mav.signing.timestamp = max(mav.signing.timestamp, round(now * 1e5) + 1)
         if now >= self._next_heartbeat - 1e-9:
             self._next_heartbeat += 1.0
             out += mav.heartbeat_encode(
@@ -168,6 +194,9 @@ class ClosedLoopPilot:
         mission log, which records what reaches the ground)."""
         fw = scenario.firmware
         self.core = FirmwareCore({**dict(fw.params), "tick_s": fw.tick})
+        key = _signing_key(fw.signing_key_file)
+        if key is not None:  # its own frames as link 1; the ground station's are link 0
+            self.core.enable_signing(key, link_id=ROVER_SIGNING_LINK_ID)
         self.stream = SensorStream(twin.sensors, fw.tick)
         self.every = max(1, round(fw.tick / twin.tick_s))
         adc_rate = twin.sensors.adc_model.spec.rate_hz
@@ -179,6 +208,7 @@ class ClosedLoopPilot:
                 scenario.drive.command_period,
                 float(self.core.params.lateral_max_rad),
                 self.core.system_id,
+                signing_key=key,
             )
             if wrap_operator is not None:
                 ground = wrap_operator(ground)
