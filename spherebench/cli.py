@@ -10,12 +10,18 @@ spherebench bench bridge [--seconds S] [--json]
 spherebench energy [--json]
 spherebench bench battery [--scenario FILE.toml] [--calibration FILE.toml] [--json]
 spherebench twin --rover R [--scenario NAME|FILE] [--rate X] [--listen EP] [--connect EP]
-spherebench bridge --rover R --endpoint twin|serial:PORT[@BAUD]|replay:FILE.tlog[@SPEED]
+spherebench bridge --rover R --endpoint twin | serial:PORT[@BAUD] | serial-raw:PORT[@BAUD]
+                   | replay:FILE.tlog[@SPEED]
 spherebench gcs --rover R [--joystick | --keyboard | --script FILE] [--save FILE.rrd] ...
 spherebench replay FILE.tlog [--speed X] [--from S] [--fast] [--save FILE.rrd]
 spherebench resim FILE.tlog [--firmware-param NAME=VALUE]... [--json]
 spherebench bench estimator [--scenario FILE.toml] [--seed N] [--json]
 spherebench demo [--out DIR] [--viewer none|auto|spawn|web]
+spherebench keygen FILE [--force] [--json]
+spherebench router --users FILE [--listen EP]... [--acl FILE.json5]
+spherebench hil --can INTERFACE:CHANNEL [--bitrate B] [--scenario NAME|FILE] [--json]
+spherebench bench replay [--minutes M] [--log FILE.tlog] [--json]
+spherebench bench soak [--minutes M] [--rate X] [--json]
 """
 
 from __future__ import annotations
