@@ -75,17 +75,9 @@ class RawSerialEndpoint(SerialEndpoint):
 
     def status(self) -> dict[str, Any]:
         """Port state and serial-line counters (the MAVLink frames seen, checked by CRC)."""
-        heard = self._last_heard
         c = self._codec.stats()
         return {
-            "kind": self.spec.kind,
-            "alive": self.alive(),
-            "port": self.port_name,
-            "baud": self.baud,
-            "port_open": self._ser is not None,
-            "last_heard_s_ago": None if heard is None else self._clock() - heard,
-            "error": self._last_error,
-            **self.counters,
+            **self.port_status(),
             "serial_line": {
                 "frames_ok": c.frames_ok,
                 "bad_crc": c.bad_crc,

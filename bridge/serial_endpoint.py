@@ -231,13 +231,12 @@ class SerialEndpoint(Endpoint):
         heard = self._last_heard
         return self._ser is not None and heard is not None and self._clock() - heard <= ALIVE_S
 
-    def status(self) -> dict[str, Any]:
-        """Port state, the gateway's last report, the RADIO_STATUS fields, serial-line counters."""
-        d = self._decoder.stats()
+    def port_status(self) -> dict[str, Any]:
+        """What every serial kind reports: kind, alive, port, baud, open, how long since the
+        other end was heard (s), the last error, the byte / frame counters."""
         heard = self._last_heard
-        st = self.radio_status()
         return {
-            "kind": "serial",
+            "kind": self.spec.kind,
             "alive": self.alive(),
             "port": self.port_name,
             "baud": self.baud,
@@ -245,6 +244,14 @@ class SerialEndpoint(Endpoint):
             "last_heard_s_ago": None if heard is None else self._clock() - heard,
             "error": self._last_error,
             **self.counters,
+        }
+
+    def status(self) -> dict[str, Any]:
+        """Port state, the gateway's last report, the RADIO_STATUS fields, serial-line counters."""
+        d = self._decoder.stats()
+        st = self.radio_status()
+        return {
+            **self.port_status(),
             "serial_line": {
                 "frames_ok": d.frames_ok,
                 "bad_frames": d.bad_frames,
