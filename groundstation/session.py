@@ -34,8 +34,9 @@ Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
 Signing (``signing_key``, SIGNING.md): every frame sent is signed with the key (link id
 ``signing_link_id``; the timestamp starts at ``signing_timestamp``, 10 µs units since
 2015-01-01 UTC read from the wall clock by the caller, and runs on with ``now_s``), and only
-rover frames signed with it and fresh count; the others (a fake rover, a replay, an unsigned
-sender) are dropped and counted by reason, with a warning event the first time of each reason.
+rover frames signed with it and fresh count, except the high-rate streams the rover sends
+unsigned (codec.ROVER_UNSIGNED_OK); the others (a fake rover, a replay, an unsigned sender) are
+dropped and counted by reason, with a warning event the first time of each reason.
 
 The rover's HEARTBEAT carries its firmware mode in ``custom_mode`` (SB_FIRMWARE_MODE:
 calibrating, disarmed, armed, failsafe) and MAV_MODE_FLAG_SAFETY_ARMED in ``base_mode`` while
@@ -55,6 +56,7 @@ from protocol.codec import (
     MANUAL_SPEED_FULL_SCALE_MPS,
     ROVER_COMPONENT_ID,
     ROVER_SYSTEM_ID,
+    ROVER_UNSIGNED_OK,
     MavCodec,
     Message,
     dialect,
@@ -178,13 +180,9 @@ class GcsSession:
         self.command_tries = command_tries
         self.codec = MavCodec(system_id, component_id)
         if signing_key is not None:
-            # RADIO_STATUS comes from the USB radio gateway, not the rover: unsigned, and it
-            # only feeds the RSSI display
+            # the rover's high-rate streams and the gateway's RADIO_STATUS may come unsigned
             self.codec.enable_signing(
-                signing_key,
-                signing_link_id,
-                signing_timestamp,
-                allow_unsigned=frozenset({dialect.MAVLINK_MSG_ID_RADIO_STATUS}),
+                signing_key, signing_link_id, signing_timestamp, allow_unsigned=ROVER_UNSIGNED_OK
             )
         signing = self.codec.signing
         self._sign_clock = None if signing is None else SigningClock(signing)

@@ -49,6 +49,24 @@ GCS_SYSTEM_ID = 255
 """System id of the ground station (the QGroundControl convention)."""
 GCS_COMPONENT_ID = dialect.MAV_COMP_ID_MISSIONPLANNER
 
+ROVER_UNSIGNED_OK = frozenset(
+    {
+        dialect.MAVLINK_MSG_ID_ATTITUDE,
+        dialect.MAVLINK_MSG_ID_SB_IMU_PENDULUM,
+        dialect.MAVLINK_MSG_ID_SB_IMU_DIFFERENTIAL,
+        dialect.MAVLINK_MSG_ID_SB_ENCODERS,
+        dialect.MAVLINK_MSG_ID_SB_MOTORS,
+        dialect.MAVLINK_MSG_ID_SB_PENDULUM,
+        dialect.MAVLINK_MSG_ID_SB_CONTROL,
+        dialect.MAVLINK_MSG_ID_RADIO_STATUS,
+    }
+)
+"""With signing on, the ground station's `allow_unsigned` (SIGNING.md): the rover's 5-25 Hz
+telemetry streams, which the Mega sends unsigned by default (a signature costs it ~6 ms), and
+RADIO_STATUS (from the USB radio gateway, not the rover). HEARTBEAT, SYS_STATUS,
+BATTERY_STATUS, COMMAND_ACK and PARAM_VALUE (mode, arming, battery, acks, parameters) must
+still be signed."""
+
 MANUAL_AXIS_FULL_SCALE = 1000
 """MANUAL_CONTROL x and y span -1000..1000 (QGroundControl's joystick range)."""
 MANUAL_SPEED_FULL_SCALE_MPS = 2.5

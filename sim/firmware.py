@@ -141,6 +141,8 @@ def load_library(path: Path = LIB_PATH) -> ctypes.CDLL:
         ctypes.c_uint64,
     ]
     lib.rc_link_signing_set.restype = None
+    lib.rc_link_signing_config.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint8]
+    lib.rc_link_signing_config.restype = None
     lib.rc_link_signing_off.argtypes = [ctypes.c_void_p]
     lib.rc_link_signing_off.restype = None
     lib.rc_link_signing_timestamp.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
@@ -161,6 +163,7 @@ def default_params() -> dict[str, float]:
 
 LINK_COUNTERS = (
     "frames_ok", "frames_bad", "frames_ignored", "sign_unsigned", "sign_bad", "sign_replay",
+    "sign_skipped",
 )  # fmt: skip
 """rc_link's counters in enum rc_link_counter_id order (firmware/include/rover_link.h)."""
 
@@ -246,17 +249,30 @@ class FirmwareCore:
         self.inputs.adc_fresh = 1 if adc_fresh else 0
         self._lib.rc_tick(self._p_ctx, self._p_in, self._p_out)
 
-    def enable_signing(self, key: bytes, link_id: int = 0, timestamp: int = 0) -> None:
+    def enable_signing(
+        self,
+        key: bytes,
+        link_id: int = 0,
+        timestamp: int = 0,
+        checks_per_tick: int = 0,
+        sign_all: bool = False,
+    ) -> None:
         """Turn the link's MAVLink v2 signing on (rc_link_signing_set, SIGNING.md): a 32-byte
         secret key, our link id (0..255) and our starting timestamp (10 µs units since
-        2015-01-01 UTC). From then on only frames signed with ``key`` and fresh are obeyed,
-        and all telemetry goes out signed."""
+        2015-01-01 UTC). From then on only frames signed with ``key`` and fresh are obeyed, at
+        most ``checks_per_tick`` signature checks a tick (the rest dropped and counted as
+        ``sign_skipped``; the Mega's firmware uses 1, the twin's default 0 is no limit); the
+        low-rate telemetry goes out signed, the high-rate streams too with ``sign_all``
+        (rc_link_signing_config)."""
         key = bytes(key)
         if len(key) != 32 or not any(key):
             raise FirmwareError("a signing key is 32 bytes, not all zero")
         if not (0 <= link_id <= 255 and 0 <= timestamp < 1 << 48):
             raise FirmwareError(f"signing link id {link_id} or timestamp {timestamp} out of range")
+        if not 0 <= checks_per_tick <= 255:
+            raise FirmwareError(f"signature checks per tick {checks_per_tick} not in 0..255")
         self._lib.rc_link_signing_set(self._p_link, key, link_id, timestamp)
+        self._lib.rc_link_signing_config(self._p_link, checks_per_tick, 1 if sign_all else 0)
 
     def disable_signing(self) -> None:
         """Turn signing off (rc_link_signing_off): frames taken unchecked, sent unsigned."""

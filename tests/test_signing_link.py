@@ -11,7 +11,7 @@ from groundstation.operator_input import OperatorInput
 from groundstation.session import FORCE_DISARM, GcsSession
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.signing import TIMESTAMP_UNITS_PER_S, timestamp_at
-from sim.firmware import FirmwareCore
+from sim.firmware import FirmwareCore, default_params
 
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))
@@ -61,10 +61,18 @@ class Link:
     """GcsSession and firmware core ticked together every 10 ms; the rover's radio receives the
     ground station's bytes with ``extra(k, ours)``'s frames mixed in between ours."""
 
-    def __init__(self, rover_key: bytes | None, gcs_key: bytes | None) -> None:
+    def __init__(
+        self,
+        rover_key: bytes | None,
+        gcs_key: bytes | None,
+        checks_per_tick: int = 0,
+        sign_all: bool = False,
+    ) -> None:
         self.core = FirmwareCore(system_id=1, component_id=1)
         if rover_key is not None:
-            self.core.enable_signing(rover_key, link_id=1, timestamp=0)
+            self.core.enable_signing(
+                rover_key, 1, 0, checks_per_tick=checks_per_tick, sign_all=sign_all
+            )
         self.session = GcsSession(
             lateral_limit_rad=float(self.core.params.lateral_max_rad),
             signing_key=gcs_key,
@@ -157,8 +165,8 @@ def test_rover_follows_only_the_signed_ground_station_and_counts_strangers_by_re
     assert len(link.sys_status) >= 7
     for k, m in link.sys_status:
         at = link.counters_at_tx[k]
-        got = (m.errors_count1, m.errors_count2, m.errors_count3)
-        assert got == (at["sign_unsigned"], at["sign_bad"], at["sign_replay"])
+        got = (m.errors_count1, m.errors_count2, m.errors_count3, m.errors_count4)
+        assert got == (at["sign_unsigned"], at["sign_bad"], at["sign_replay"], 0)
     # and the ground station took every rover frame: all signed with our key and fresh
     assert link.session.signature_rejected == {"unsigned": 0, "bad_signature": 0, "replay": 0}
     assert link.session.link_state == "connected"
@@ -177,21 +185,105 @@ def test_without_signing_the_same_stranger_disarms_and_reverses_the_rover():
     assert link.core.link_counters()["sign_unsigned"] == 0
 
 
-def test_rover_telemetry_is_signed_and_pymavlinks_own_check_accepts_every_frame():
-    link = Link(KEY, KEY)
-    for _ in range(300):
-        link.step([], _operator(link.k * TICK))
+LOW_RATE = {"HEARTBEAT", "SYS_STATUS", "BATTERY_STATUS", "COMMAND_ACK", "PARAM_VALUE"}
+
+
+def _downlink_checked_by_pymavlink(sign_all: bool) -> tuple[list, object]:
+    """3 s of the rover's telemetry (with a parameter list), parsed by pymavlink with its own
+    signature check (independent of protocol.signing), unsigned frames let through."""
+    link = Link(KEY, KEY, sign_all=sign_all)
+    tool = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)  # a parameter tool of ours: its own stream
+    tool.enable_signing(KEY, link_id=2, timestamp=T0 + TIMESTAMP_UNITS_PER_S)
+    request = tool.encode(dialect.MAVLink_param_request_list_message(1, 1))
+    for k in range(300):
+        link.step([request] if k == 150 else [], _operator(link.k * TICK))
     checker = dialect.MAVLink(None, 255, 190)
-    checker.signing.secret_key = KEY  # pymavlink's check, independent of protocol.signing
+    checker.signing.secret_key = KEY
+    checker.signing.allow_unsigned_callback = lambda mav, msgid: True
     msgs = checker.parse_buffer(bytes(link.downlink)) or []
-    assert len(msgs) > 100
-    assert checker.signing.sig_count == len(msgs)
-    assert checker.signing.goodsig_count == len(msgs)
-    assert checker.signing.badsig_count == 0
+    return msgs, checker.signing
+
+
+def test_rover_signs_its_low_rate_telemetry_and_pymavlinks_own_check_accepts_it():
+    msgs, signing = _downlink_checked_by_pymavlink(sign_all=False)
+    assert len(msgs) > 300
+    signed = [m for m in msgs if m.get_signed()]
+    assert {m.get_type() for m in signed} == LOW_RATE  # the arm's ack, the parameter list
+    assert sum(m.get_type() == "PARAM_VALUE" for m in signed) == len(default_params())
+    assert signing.goodsig_count == len(signed) and signing.badsig_count == 0
+    # the 5-25 Hz streams unsigned: about 140 frames/s, against ~3/s of status + parameters
+    unsigned_types = {m.get_type() for m in msgs if not m.get_signed()}
+    assert unsigned_types == {
+        "ATTITUDE", "SB_IMU_PENDULUM", "SB_IMU_DIFFERENTIAL", "SB_ENCODERS", "SB_MOTORS",
+        "SB_PENDULUM", "SB_CONTROL",
+    }  # fmt: skip
     # the rover's timestamps run on from ours (it has no clock of its own but the tick)
-    last = msgs[-1].get_msgbuf()
+    last = signed[-1].get_msgbuf()
     ts = int.from_bytes(last[-12:-6], "little")
     assert T0 <= ts <= T0 + 3 * TIMESTAMP_UNITS_PER_S + 1000
+
+
+def test_with_sign_all_every_rover_frame_is_signed_and_passes_pymavlinks_check():
+    msgs, signing = _downlink_checked_by_pymavlink(sign_all=True)
+    assert len(msgs) > 300
+    assert signing.sig_count == len(msgs) == signing.goodsig_count
+
+
+def test_ground_station_takes_the_unsigned_high_rate_streams_and_the_signed_status():
+    link = Link(KEY, KEY, checks_per_tick=1)
+    for _ in range(300):
+        link.step([], _operator(link.k * TICK))
+    assert link.session.signature_rejected == {"unsigned": 0, "bad_signature": 0, "replay": 0}
+    assert link.session.link_state == "connected"
+    assert link.session.rover_mode == link.core.mode
+
+
+def test_ground_station_rejects_unsigned_status_but_takes_unsigned_streams_from_anyone():
+    """The trade-off (SIGNING.md): a stranger's unsigned SB_MOTORS reaches the display, its
+    unsigned HEARTBEAT, COMMAND_ACK or PARAM_VALUE never does."""
+    session = GcsSession(signing_key=KEY, signing_timestamp=T0)
+    session.tick(0.0, None)
+    fake = MavCodec(1, 1)
+    hb = dialect.MAVLink_heartbeat_message(
+        dialect.MAV_TYPE_GROUND_ROVER,
+        dialect.MAV_AUTOPILOT_GENERIC,
+        dialect.MAV_MODE_FLAG_SAFETY_ARMED,
+        dialect.SB_FIRMWARE_MODE_ARMED,
+        dialect.MAV_STATE_ACTIVE,
+        3,
+    )
+    ack = dialect.MAVLink_command_ack_message(
+        dialect.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 255, 190
+    )
+    pv = dialect.MAVLink_param_value_message(b"SPD_MAX", 9.0, 9, 49, 23)
+    motors = dialect.MAVLink_sb_motors_message(100, 50, 50, 0x7FFF, 0x7FFF, 30000, 100, 2)
+    got = session.feed(fake.encode(hb) + fake.encode(ack) + fake.encode(pv), 0.1)
+    assert got == [] and session.rover_mode is None
+    assert session.signature_rejected["unsigned"] == 3
+    got = session.feed(fake.encode(motors), 0.2)
+    assert [m.get_type() for m in got] == ["SB_MOTORS"]
+    assert session.signature_rejected["unsigned"] == 3
+
+
+def test_the_ground_stations_uplink_fits_one_check_per_tick():
+    """The Mega's budget (one signature check a tick) against our own uplink, no stranger:
+    every command is obeyed; the few frames that came in the same tick as another (a
+    HEARTBEAT, an arm with its MANUAL_CONTROL) are skipped, and a skipped command is retried."""
+    link = Link(KEY, KEY, checks_per_tick=1)
+    while link.k * TICK < 7.0 - 1e-9:
+        link.step([], _operator(link.k * TICK))
+    k_arm, k_disarm = round(T_ARM / TICK), round(T_DISARM / TICK)
+    retry = round(0.5 / TICK) + 1  # the ground station's COMMAND_RETRY_S, and a tick
+    modes = link.modes
+    assert "armed" in modes[k_arm : k_arm + retry]
+    first_armed = modes.index("armed", k_arm)
+    assert set(modes[first_armed:k_disarm]) == {"armed"}
+    assert "disarmed" in modes[k_disarm : k_disarm + retry]
+    assert modes[-1] == "disarmed"
+    c = link.core.link_counters()
+    assert (c["sign_unsigned"], c["sign_bad"], c["sign_replay"]) == (0, 0, 0)
+    # skipped: at most one frame per tick in which the ground sent two or more
+    assert c["sign_skipped"] <= c["frames_ok"] // 4
 
 
 def test_rover_without_our_key_is_a_stranger_to_the_ground_station():

@@ -17,8 +17,12 @@
  * (SHA-256 of key + header + payload + CRC + link id + timestamp, first 6 bytes) with a
  * timestamp newer than the last one accepted from its (sysid, compid, link id) stream, or it is
  * dropped unread and counted by reason (sign_unsigned, sign_bad, sign_replay); nothing passes
- * unsigned, HEARTBEAT included. Every frame sent is signed too. The counters go out in
- * SYS_STATUS errors_count1..3. The check is rc_link's own (the library's parse-time check and
+ * unsigned, HEARTBEAT included. A check costs ~6 ms on the Mega, so at most checks_per_tick
+ * signed frames are checked per tick (all rc_link_rx calls with the same now_us; 1 after
+ * rc_link_signing_set): any more are dropped unchecked and counted (sign_skipped). Frames sent
+ * are signed if low-rate (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE);
+ * the 10-25 Hz ATTITUDE and SB_* streams only with sign_all (rc_link_signing_config). The
+ * counters go out in SYS_STATUS errors_count1..4. The check is rc_link's own (the library's parse-time check and
  * signing code stay compiled out on the AVR, mavlink_avr.h), so host and Mega behave alike.
  */
 #ifndef ROVER_LINK_H
@@ -45,14 +49,15 @@ enum rc_link_sign_result {
     RC_SIGN_OK = 0,
     RC_SIGN_UNSIGNED = 1, /* no signature block */
     RC_SIGN_BAD = 2,      /* signature does not match our key */
-    RC_SIGN_REPLAY = 3    /* timestamp not newer than the stream's last, a new stream too far
+    RC_SIGN_REPLAY = 3,   /* timestamp not newer than the stream's last, a new stream too far
                              behind, or no room for a new stream */
+    RC_SIGN_SKIPPED = 4   /* signed, but not checked: this tick's checks_per_tick are used up */
 };
 
 /* Indexes of rc_link_counter. */
 enum rc_link_counter_id {
     RC_LINK_FRAMES_OK, RC_LINK_FRAMES_BAD, RC_LINK_FRAMES_IGNORED, RC_LINK_SIGN_UNSIGNED,
-    RC_LINK_SIGN_BAD, RC_LINK_SIGN_REPLAY, RC_LINK_COUNTER_COUNT
+    RC_LINK_SIGN_BAD, RC_LINK_SIGN_REPLAY, RC_LINK_SIGN_SKIPPED, RC_LINK_COUNTER_COUNT
 };
 
 typedef struct {
@@ -68,7 +73,10 @@ typedef struct {
     uint8_t enabled;
     uint8_t link_id;            /* written into every signature we send */
     uint8_t clock_set;          /* clock_us is valid */
-    uint8_t pad;
+    uint8_t checks_per_tick;    /* signature checks allowed per tick; 0: no limit */
+    uint8_t sign_all;           /* 1: sign the high-rate streams too (default: low-rate only) */
+    uint8_t checks_used;        /* checks made in the tick at check_tick_us */
+    uint32_t check_tick_us;     /* now_us of the tick the checks were counted in */
     rc_link_sign_stream stream[RC_LINK_SIGN_STREAMS];
 } rc_link_signing;
 
@@ -98,6 +106,7 @@ typedef struct {
     uint32_t sign_unsigned;     /* signing on: frames dropped for carrying no signature */
     uint32_t sign_bad;          /* ... for a signature not made with our key */
     uint32_t sign_replay;       /* ... for an old or repeated timestamp (RC_SIGN_REPLAY) */
+    uint32_t sign_skipped;      /* ... unchecked: the tick's checks_per_tick were used up */
     rc_link_signing signing;
     float charge_mah;           /* pack charge drawn since boot, mAh (BATTERY_STATUS) */
     float heading_rad;          /* integrated yaw (ATTITUDE; drifts, no magnetometer) */
@@ -128,6 +137,11 @@ int rc_link_param_get(const rc_ctx *core, uint16_t i, char name[16], float *valu
  * none, the first accepted frame then sets it). Forgets the remote streams. */
 void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint8_t link_id,
                          uint64_t timestamp);
+
+/* Signing options (after rc_link_signing_set, which sets 1 and 0): at most checks_per_tick
+ * signature checks per tick (0: no limit, for hosts that can afford it); sign_all = 1 signs
+ * every frame sent, 0 only the low-rate ones. */
+void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign_all);
 
 /* Turn signing off (frames are taken unchecked and sent unsigned again); wipes the key. */
 void rc_link_signing_off(rc_link *link);

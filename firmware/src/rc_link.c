@@ -109,6 +109,12 @@ void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint
     s->link_id = link_id;
     s->timestamp = timestamp;
     s->enabled = 1;
+    s->checks_per_tick = 1; /* the ground's uplink is one frame per 4 ticks (SIGNING.md) */
+}
+
+void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign_all) {
+    link->signing.checks_per_tick = checks_per_tick;
+    link->signing.sign_all = sign_all ? 1u : 0u;
 }
 
 void rc_link_signing_off(rc_link *link) { memset(&link->signing, 0, sizeof link->signing); }
@@ -122,6 +128,15 @@ int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t no
     rc_link_signing *s = &link->signing;
     if (!s->enabled) return RC_SIGN_OK;
     if (!(m->incompat_flags & MAVLINK_IFLAG_SIGNED)) return RC_SIGN_UNSIGNED;
+    /* The budget: a check is two SHA-256 blocks (~6 ms on the Mega), so a flood must not make
+     * a tick miss its deadline. Our own frames may be crowded out too; the command timer then
+     * runs out and the core's failsafe stops the rover (SIGNING.md). */
+    if (s->check_tick_us != now_us) {
+        s->check_tick_us = now_us;
+        s->checks_used = 0;
+    }
+    if (s->checks_per_tick && s->checks_used >= s->checks_per_tick) return RC_SIGN_SKIPPED;
+    if (s->checks_used < 255u) s->checks_used++;
     uint8_t sig[6];
     signature_of(s, m, sig);
     /* the whole comparison, not memcmp's early exit: no timing hint about the first bytes */
@@ -181,6 +196,7 @@ uint32_t rc_link_counter(const rc_link *link, int which) {
     case RC_LINK_SIGN_UNSIGNED: return link->sign_unsigned;
     case RC_LINK_SIGN_BAD: return link->sign_bad;
     case RC_LINK_SIGN_REPLAY: return link->sign_replay;
+    case RC_LINK_SIGN_SKIPPED: return link->sign_skipped;
     default: return 0;
     }
 }
@@ -322,6 +338,7 @@ void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, ui
             case RC_SIGN_OK: on_frame(link, core, &frame, now_us); break;
             case RC_SIGN_UNSIGNED: link->sign_unsigned++; break;
             case RC_SIGN_BAD: link->sign_bad++; break;
+            case RC_SIGN_SKIPPED: link->sign_skipped++; break;
             default: link->sign_replay++; break;
             }
         } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {

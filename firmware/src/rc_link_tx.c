@@ -9,20 +9,37 @@
 typedef struct {
     uint8_t *buf;
     uint16_t cap, used;
-    uint16_t extra;  /* signature bytes per frame: 13 with signing on, else 0 */
+    uint8_t sign;     /* signing on */
+    uint8_t sign_all; /* ... for every frame, not only the low-rate ones */
     uint32_t now_us;
 } tx_buffer;
 
-/* Whether a frame with up to payload_len bytes of payload fits: checked before packing, so a
- * frame that must wait costs nothing and takes no sequence number. */
-static int room(const tx_buffer *tx, uint16_t payload_len) {
-    return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + tx->extra + payload_len <=
-           tx->cap;
+/* Whether a frame of message msgid goes out signed: with signing on, the low-rate ones (1 Hz
+ * or on request: they carry mode, arming, battery, acks, parameters), the 5-25 Hz streams only
+ * with sign_all. Signing one costs ~96 k cycles on the Mega (SIGNING.md). */
+static int signs(const tx_buffer *tx, uint32_t msgid) {
+    if (!tx->sign) return 0;
+    if (tx->sign_all) return 1;
+    switch (msgid) {
+    case MAVLINK_MSG_ID_HEARTBEAT:
+    case MAVLINK_MSG_ID_SYS_STATUS:
+    case MAVLINK_MSG_ID_BATTERY_STATUS:
+    case MAVLINK_MSG_ID_COMMAND_ACK:
+    case MAVLINK_MSG_ID_PARAM_VALUE: return 1;
+    default: return 0;
+    }
+}
+
+/* Whether a frame of message msgid with up to payload_len bytes of payload fits: checked
+ * before packing, so a frame that must wait costs nothing and takes no sequence number. */
+static int room(const tx_buffer *tx, uint32_t msgid, uint16_t payload_len) {
+    const uint16_t extra = signs(tx, msgid) ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u;
+    return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + extra + payload_len <= tx->cap;
 }
 
 /* Append the packed msg; room() has been checked for its message, so it fits. */
 static int put(rc_link *link, tx_buffer *tx, mavlink_message_t *msg) {
-    if (link->signing.enabled) rc_link_sign_msg(link, msg, tx->now_us);
+    if (signs(tx, msg->msgid)) rc_link_sign_msg(link, msg, tx->now_us);
     tx->used = (uint16_t)(tx->used + mavlink_msg_to_send_buffer(tx->buf + tx->used, msg));
     return 1;
 }
@@ -38,7 +55,7 @@ static float wrap_pi(float a) {
 }
 
 static int send_heartbeat(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
-    if (!room(tx, MAVLINK_MSG_ID_HEARTBEAT_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_HEARTBEAT, MAVLINK_MSG_ID_HEARTBEAT_LEN)) return 0;
     static const uint8_t STATE[4] = {MAV_STATE_CALIBRATING, MAV_STATE_STANDBY, MAV_STATE_ACTIVE,
                                      MAV_STATE_CRITICAL};
     mavlink_heartbeat_t hb;
@@ -58,7 +75,7 @@ static int send_heartbeat(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
 }
 
 static int send_sys_status(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
-    if (!room(tx, MAVLINK_MSG_ID_SYS_STATUS_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_SYS_STATUS, MAVLINK_MSG_ID_SYS_STATUS_LEN)) return 0;
     const uint32_t sensors = MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL |
                              MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | MAV_SYS_STATUS_SENSOR_BATTERY;
     mavlink_sys_status_t s;
@@ -75,17 +92,18 @@ static int send_sys_status(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
     const uint32_t total = l->frames_ok + l->frames_bad;
     s.drop_rate_comm = total ? (uint16_t)((uint64_t)l->frames_bad * 10000u / total) : 0u;
     s.errors_comm = sat16(l->frames_bad);
-    /* signing on: frames dropped unsigned, badly signed, replayed (SIGNING.md) */
+    /* signing on: frames dropped unsigned, badly signed, replayed, unchecked (SIGNING.md) */
     s.errors_count1 = sat16(l->sign_unsigned);
     s.errors_count2 = sat16(l->sign_bad);
     s.errors_count3 = sat16(l->sign_replay);
+    s.errors_count4 = sat16(l->sign_skipped);
     mavlink_message_t m;
     mavlink_msg_sys_status_encode_status(l->system_id, l->component_id, &l->tx_status, &m, &s);
     return put(l, tx, &m);
 }
 
 static int send_battery(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
-    if (!room(tx, MAVLINK_MSG_ID_BATTERY_STATUS_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_BATTERY_STATUS, MAVLINK_MSG_ID_BATTERY_STATUS_LEN)) return 0;
     mavlink_battery_status_t b;
     memset(&b, 0, sizeof b);
     b.id = 0;
@@ -108,7 +126,7 @@ static int send_battery(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
  * angle about the shaft (wrapped), yaw = integrated heading (drifts: no magnetometer). */
 static int send_attitude(rc_link *l, tx_buffer *tx, const rc_ctx *c, const rc_outputs *o,
                          float yaw_rate, uint32_t now_us) {
-    if (!room(tx, MAVLINK_MSG_ID_ATTITUDE_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_ATTITUDE, MAVLINK_MSG_ID_ATTITUDE_LEN)) return 0;
     mavlink_attitude_t a;
     a.time_boot_ms = now_us / 1000u;
     a.roll = asinf(rc_clampf(c->up[1], -1.0f, 1.0f));
@@ -124,7 +142,7 @@ static int send_attitude(rc_link *l, tx_buffer *tx, const rc_ctx *c, const rc_ou
 
 static int send_imu(rc_link *l, tx_buffer *tx, const int16_t g[3], const int16_t acc[3],
                     int pendulum, uint32_t now_us) {
-    if (!room(tx, MAVLINK_MSG_ID_SB_IMU_PENDULUM_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_SB_IMU_PENDULUM, MAVLINK_MSG_ID_SB_IMU_PENDULUM_LEN)) return 0;
     mavlink_message_t m;
     const uint32_t ms = now_us / 1000u;
     if (pendulum) {
@@ -156,14 +174,14 @@ static int send_stream(rc_link *l, tx_buffer *tx, int stream, const rc_ctx *c,
     case RC_ST_IMU_PEND: return send_imu(l, tx, in->gyro_pend, in->accel_pend, 1, now_us);
     case RC_ST_IMU_DIFF: return send_imu(l, tx, in->gyro_diff, in->accel_diff, 0, now_us);
     case RC_ST_ENCODERS: {
-        if (!room(tx, MAVLINK_MSG_ID_SB_ENCODERS_LEN)) return 0;
+        if (!room(tx, MAVLINK_MSG_ID_SB_ENCODERS, MAVLINK_MSG_ID_SB_ENCODERS_LEN)) return 0;
         const mavlink_sb_encoders_t s = {.time_boot_ms = ms, .motor1 = in->encoder[0],
                                          .motor2 = in->encoder[1]};
         mavlink_msg_sb_encoders_encode_status(sys, comp, &l->tx_status, &m, &s);
         break;
     }
     case RC_ST_MOTORS: {
-        if (!room(tx, MAVLINK_MSG_ID_SB_MOTORS_LEN)) return 0;
+        if (!room(tx, MAVLINK_MSG_ID_SB_MOTORS, MAVLINK_MSG_ID_SB_MOTORS_LEN)) return 0;
         mavlink_sb_motors_t s;
         s.time_boot_ms = ms;
         s.setpoint1 = centi(o->current_a[0]);
@@ -176,7 +194,7 @@ static int send_stream(rc_link *l, tx_buffer *tx, int stream, const rc_ctx *c,
         break;
     }
     case RC_ST_PENDULUM: {
-        if (!room(tx, MAVLINK_MSG_ID_SB_PENDULUM_LEN)) return 0;
+        if (!room(tx, MAVLINK_MSG_ID_SB_PENDULUM, MAVLINK_MSG_ID_SB_PENDULUM_LEN)) return 0;
         const mavlink_sb_pendulum_t s = {.time_boot_ms = ms, .forward = o->forward_rad,
                                          .lateral = o->lateral_rad,
                                          .lateral_joint = o->lateral_joint_rad,
@@ -185,7 +203,7 @@ static int send_stream(rc_link *l, tx_buffer *tx, int stream, const rc_ctx *c,
         break;
     }
     default: {
-        if (!room(tx, MAVLINK_MSG_ID_SB_CONTROL_LEN)) return 0;
+        if (!room(tx, MAVLINK_MSG_ID_SB_CONTROL, MAVLINK_MSG_ID_SB_CONTROL_LEN)) return 0;
         const mavlink_sb_control_t s = {.time_boot_ms = ms, .speed_ref = o->speed_ref_mps,
                                         .lateral_ref = o->lateral_ref_rad,
                                         .forward_cmd = o->forward_cmd_rad,
@@ -198,7 +216,7 @@ static int send_stream(rc_link *l, tx_buffer *tx, int stream, const rc_ctx *c,
 }
 
 static int send_param(rc_link *l, tx_buffer *tx, const rc_ctx *c, uint16_t i) {
-    if (!room(tx, MAVLINK_MSG_ID_PARAM_VALUE_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_PARAM_VALUE, MAVLINK_MSG_ID_PARAM_VALUE_LEN)) return 0;
     mavlink_param_value_t pv;
     memset(&pv, 0, sizeof pv);
     if (!rc_link_param_get(c, i, pv.param_id, &pv.param_value)) return 1;
@@ -211,7 +229,7 @@ static int send_param(rc_link *l, tx_buffer *tx, const rc_ctx *c, uint16_t i) {
 }
 
 static int send_ack(rc_link *l, tx_buffer *tx) {
-    if (!room(tx, MAVLINK_MSG_ID_COMMAND_ACK_LEN)) return 0;
+    if (!room(tx, MAVLINK_MSG_ID_COMMAND_ACK, MAVLINK_MSG_ID_COMMAND_ACK_LEN)) return 0;
     mavlink_command_ack_t a;
     memset(&a, 0, sizeof a);
     a.command = l->ack_command;
@@ -225,7 +243,7 @@ static int send_ack(rc_link *l, tx_buffer *tx) {
 
 uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_outputs *o,
                     uint8_t *buf, uint16_t cap, uint32_t now_us) {
-    tx_buffer tx = {buf, cap, 0, l->signing.enabled ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u, now_us};
+    tx_buffer tx = {buf, cap, 0, l->signing.enabled, l->signing.sign_all, now_us};
     const float dt = l->tx_started ? (float)(uint32_t)(now_us - l->last_tx_us) * 1e-6f : 0.0f;
     if (!l->tx_started) {
         /* stagger the streams (stream s first due s x 13 ms later, within its period), so

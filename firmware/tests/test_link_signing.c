@@ -122,28 +122,44 @@ static void test_frames_fed_byte_by_byte_are_checked_alike(void **state) {
                           SV_MANUAL_OK};
     const uint16_t n[] = {sizeof SV_MANUAL_UNSIGNED, sizeof SV_MANUAL_OK, sizeof SV_ARM_OTHER_KEY,
                           sizeof SV_ARM_OK, sizeof SV_MANUAL_OK};
-    for (int f = 0; f < 5; ++f) {
+    for (int f = 0; f < 5; ++f) { /* one frame a tick: the check budget is per tick */
         for (uint16_t k = 0; k < n[f]; ++k) {
             rc_link_rx(&b.link, &b.r.ctx, &v[f][k], 1, b.r.in.t_us);
         }
+        rig_tick(&b.r);
     }
-    rig_tick(&b.r);
     assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
     assert_counts(&b, 1, 1, 1);
 }
 
-/* The rover's frames, parsed by the generated library with its own signing check on. */
-static void test_telemetry_is_signed_and_passes_the_librarys_check(void **state) {
-    (void)state;
+/* The library's accept-unsigned hook of a ground station that takes the high-rate streams
+ * unsigned (SIGNING.md), not HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE. */
+static bool high_rate_unsigned_ok(const mavlink_status_t *status, uint32_t msgid) {
+    (void)status;
+    return msgid == MAVLINK_MSG_ID_ATTITUDE || (msgid >= 52500u && msgid < 52600u);
+}
+
+static int low_rate(uint32_t msgid) {
+    return msgid == MAVLINK_MSG_ID_HEARTBEAT || msgid == MAVLINK_MSG_ID_SYS_STATUS ||
+           msgid == MAVLINK_MSG_ID_BATTERY_STATUS || msgid == MAVLINK_MSG_ID_COMMAND_ACK ||
+           msgid == MAVLINK_MSG_ID_PARAM_VALUE;
+}
+
+/* The rover's frames over 1.5 s, parsed by the generated library with its own signing check
+ * on; sign_all as given. Every frame must pass; signed: the low-rate ones, or all. */
+static void check_telemetry(int sign_all) {
     bench b;
     bench_init(&b, 1);
+    rc_link_signing_config(&b.link, 1, (uint8_t)sign_all);
     FEED(&b, SV_MANUAL_OK);
     FEED(&b, SV_MANUAL_UNSIGNED);
     FEED(&b, SV_ARM_OTHER_KEY);
     FEED(&b, SV_MANUAL_OK);
+    b.link.param_next = 0; /* a parameter list too: PARAM_VALUE is low-rate, signed */
     mavlink_signing_t gs;
     memset(&gs, 0, sizeof gs);
     memcpy(gs.secret_key, SV_KEY, 32);
+    if (!sign_all) gs.accept_unsigned_callback = high_rate_unsigned_ok;
     mavlink_signing_streams_t streams;
     memset(&streams, 0, sizeof streams);
     mavlink_message_t rx, m;
@@ -151,7 +167,7 @@ static void test_telemetry_is_signed_and_passes_the_librarys_check(void **state)
     memset(&st, 0, sizeof st);
     st.signing = &gs;
     st.signing_streams = &streams;
-    int good = 0, bad = 0, sys_status = 0;
+    int good = 0, bad = 0, sys_status = 0, signed_n = 0, unsigned_n = 0, params = 0;
     for (int tick = 0; tick < 150; ++tick) {
         uint8_t buf[512];
         rc_tick(&b.r.ctx, &b.r.in, &b.r.out);
@@ -162,13 +178,18 @@ static void test_telemetry_is_signed_and_passes_the_librarys_check(void **state)
             const uint8_t r = mavlink_frame_char_buffer(&rx, &st, buf[k], &m, &out_st);
             if (r == MAVLINK_FRAMING_OK) {
                 good++;
-                assert_true(m.incompat_flags & MAVLINK_IFLAG_SIGNED);
+                const int is_signed = (m.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0;
+                assert_int_equal(is_signed, sign_all || low_rate(m.msgid));
+                signed_n += is_signed;
+                unsigned_n += !is_signed;
+                params += m.msgid == MAVLINK_MSG_ID_PARAM_VALUE;
                 if (m.msgid == MAVLINK_MSG_ID_SYS_STATUS) {
                     mavlink_sys_status_t s;
                     mavlink_msg_sys_status_decode(&m, &s);
                     assert_int_equal(s.errors_count1, 1); /* unsigned */
                     assert_int_equal(s.errors_count2, 1); /* other key */
                     assert_int_equal(s.errors_count3, 1); /* SV_MANUAL_OK again */
+                    assert_int_equal(s.errors_count4, 0); /* one frame a tick: none skipped */
                     sys_status++;
                 }
             } else if (r != MAVLINK_FRAMING_INCOMPLETE) {
@@ -179,8 +200,178 @@ static void test_telemetry_is_signed_and_passes_the_librarys_check(void **state)
     assert_true(good > 100);
     assert_int_equal(bad, 0);
     assert_true(sys_status >= 1);
+    assert_int_equal(params, (int)rc_link_param_count());
+    /* 1.5 s: 2 HEARTBEAT + 2 SYS_STATUS + 2 BATTERY_STATUS (1 Hz, first due within 1 s) and
+     * the parameters signed; the 10-25 Hz streams (~140 frames/s) unsigned unless sign_all */
+    if (sign_all) {
+        assert_int_equal(unsigned_n, 0);
+    } else {
+        assert_true(signed_n <= 6 + (int)rc_link_param_count());
+        assert_true(unsigned_n > 150);
+    }
     assert_int_equal(streams.num_signing_streams, 1);
     assert_int_equal(streams.stream[0].link_id, 1);
+}
+
+static void test_low_rate_telemetry_is_signed_and_high_rate_is_not_by_default(void **state) {
+    (void)state;
+    check_telemetry(0);
+}
+
+static void test_with_sign_all_every_frame_is_signed_and_passes_the_librarys_check(void **st) {
+    (void)st;
+    check_telemetry(1);
+}
+
+/* --- The check budget: at most checks_per_tick signature checks per tick ----------------- */
+
+/* A ground station's (or a stranger's) signer in the generated library: key, link id 0. */
+typedef struct {
+    mavlink_signing_t signing;
+    mavlink_status_t status;
+    uint8_t sysid;
+} signer;
+
+static void signer_init(signer *g, const uint8_t key[32], uint8_t sysid, uint64_t ts) {
+    memset(g, 0, sizeof *g);
+    memcpy(g->signing.secret_key, key, 32);
+    g->signing.flags = MAVLINK_SIGNING_FLAG_SIGN_OUTGOING;
+    g->signing.timestamp = ts;
+    g->status.signing = &g->signing;
+    g->sysid = sysid;
+}
+
+/* A freshly signed MANUAL_CONTROL, x in counts, enable button held; returns its length. */
+static uint16_t manual_frame(signer *g, int16_t x, uint8_t *buf) {
+    mavlink_manual_control_t mc;
+    memset(&mc, 0, sizeof mc);
+    mc.target = 1;
+    mc.x = x;
+    mc.buttons = SB_MANUAL_BUTTON_ENABLE;
+    mavlink_message_t m;
+    mavlink_msg_manual_control_encode_status(g->sysid, 190, &g->status, &m, &mc);
+    return mavlink_msg_to_send_buffer(buf, &m);
+}
+
+static uint16_t arm_frame(signer *g, uint8_t *buf) {
+    mavlink_command_long_t c;
+    memset(&c, 0, sizeof c);
+    c.target_system = 1;
+    c.target_component = 1;
+    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
+    c.param1 = 1.0f;
+    mavlink_message_t m;
+    mavlink_msg_command_long_encode_status(g->sysid, 190, &g->status, &m, &c);
+    return mavlink_msg_to_send_buffer(buf, &m);
+}
+
+static const uint8_t OTHER_KEY[32] = {9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9,
+                                      9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9};
+
+/* Signature checks made since the counters were c0: frames parsed minus those refused before
+ * a check (unsigned, skipped). */
+static uint32_t checks_since(const rc_link *l, uint32_t ok0, uint32_t uns0, uint32_t skip0) {
+    return (rc_link_counter(l, RC_LINK_FRAMES_OK) - ok0) -
+           (rc_link_counter(l, RC_LINK_SIGN_UNSIGNED) - uns0) -
+           (rc_link_counter(l, RC_LINK_SIGN_SKIPPED) - skip0);
+}
+
+/* A burst of 10 strangers' frames and one of ours in one rx call, with a budget of n: n checks,
+ * the other 11 - n frames skipped unchecked and counted. */
+static void burst(int n, int ours_first) {
+    bench b;
+    bench_init(&b, 1);
+    rc_link_signing_config(&b.link, (uint8_t)n, 0);
+    signer gcs, stranger;
+    signer_init(&gcs, SV_KEY, 255, SV_TS);
+    signer_init(&stranger, OTHER_KEY, 255, SV_TS + 100u);
+    uint8_t buf[11 * 40];
+    uint16_t len = 0;
+    if (ours_first) len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
+    for (int k = 0; k < 10; ++k) len = (uint16_t)(len + manual_frame(&stranger, -1000, buf + len));
+    if (!ours_first) len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
+    feed(&b, buf, len);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_FRAMES_OK), 11);
+    assert_int_equal(checks_since(&b.link, 0, 0, 0), (uint32_t)n);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 11u - (uint32_t)n);
+    /* checked in order: ours is obeyed iff it came within the budget; never a stranger's */
+    const int ours_checked = ours_first || n == 11;
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_BAD),
+                     (uint32_t)(ours_checked ? n - 1 : n));
+    assert_int_equal(b.link.have_manual, ours_checked);
+    if (ours_checked) assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
+    /* the next tick has a fresh budget */
+    uint8_t one[40];
+    feed(&b, one, manual_frame(&gcs, 200, one));
+    assert_near(b.link.speed_ref, 200 * 2.5 / 1000.0, 1e-6);
+}
+
+static void test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted(void **state) {
+    (void)state;
+    burst(1, 0);
+    burst(1, 1);
+    burst(3, 0);
+    burst(11, 0);
+}
+
+/* A rx call split in two (the ring wrapping) in the same tick shares the tick's budget. */
+static void test_calls_in_the_same_tick_share_the_budget(void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b, 1);
+    signer gcs;
+    signer_init(&gcs, SV_KEY, 255, SV_TS);
+    uint8_t f1[40], f2[40];
+    const uint16_t n1 = manual_frame(&gcs, 100, f1), n2 = manual_frame(&gcs, 300, f2);
+    rc_link_rx(&b.link, &b.r.ctx, f1, n1, b.r.in.t_us);
+    rc_link_rx(&b.link, &b.r.ctx, f2, n2, b.r.in.t_us);
+    assert_near(b.link.speed_ref, 100 * 2.5 / 1000.0, 1e-6);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 1);
+    /* unsigned frames cost no check and do not use the budget */
+    rig_tick(&b.r);
+    FEED(&b, SV_MANUAL_UNSIGNED);
+    b.r.in.t_us -= b.r.tick_us; /* the same tick again */
+    feed(&b, f2, manual_frame(&gcs, 300, f2));
+    assert_near(b.link.speed_ref, 300 * 2.5 / 1000.0, 1e-6);
+    assert_counts(&b, 1, 0, 0);
+}
+
+/* Armed and driving, then a stranger floods 10 frames a tick ahead of ours: the tick never
+ * checks more than one, our commands are crowded out, and the failsafe stops the rover. */
+static void test_a_steady_flood_crowds_out_our_commands_and_the_failsafe_stops_the_rover(
+    void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b, 1);
+    signer gcs, stranger;
+    signer_init(&gcs, SV_KEY, 255, SV_TS);
+    signer_init(&stranger, OTHER_KEY, 255, SV_TS);
+    uint8_t buf[11 * 60];
+    feed(&b, buf, manual_frame(&gcs, 400, buf));
+    feed(&b, buf, arm_frame(&gcs, buf));
+    for (int t = 0; t < 20; ++t) feed(&b, buf, manual_frame(&gcs, 400, buf)); /* 0.2 s */
+    assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+    assert_true(b.r.out.speed_ref_mps > 0.0f);
+    const int flood_ticks = rig_ticks_for(&b.r, 2.0 * b.r.p.failsafe_timeout_s + 3.0);
+    int saw_failsafe = 0, last_armed = -1;
+    for (int t = 0; t < flood_ticks; ++t) {
+        uint16_t len = 0;
+        for (int k = 0; k < 10; ++k) len = (uint16_t)(len + manual_frame(&stranger, 1000, buf + len));
+        len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
+        const uint32_t ok0 = rc_link_counter(&b.link, RC_LINK_FRAMES_OK);
+        const uint32_t uns0 = rc_link_counter(&b.link, RC_LINK_SIGN_UNSIGNED);
+        const uint32_t skip0 = rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED);
+        feed(&b, buf, len);
+        assert_true(checks_since(&b.link, ok0, uns0, skip0) <= 1u);
+        assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED) - skip0, 10);
+        saw_failsafe |= b.r.out.mode == RC_MODE_FAILSAFE;
+        if (b.r.out.mode == RC_MODE_ARMED) last_armed = t;
+    }
+    /* armed no longer than the failsafe timeout after the last command got through */
+    assert_true(last_armed < rig_ticks_for(&b.r, b.r.p.failsafe_timeout_s) + 1);
+    assert_true(saw_failsafe);
+    assert_int_equal(b.r.out.mode, RC_MODE_DISARMED); /* braked, still: disarmed */
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_REPLAY), 0);
 }
 
 int main(void) {
@@ -191,7 +382,11 @@ int main(void) {
         cmocka_unit_test(test_a_new_stream_is_taken_within_a_minute_behind_ours_not_beyond),
         cmocka_unit_test(test_with_signing_off_unsigned_and_signed_frames_are_taken_unchecked),
         cmocka_unit_test(test_frames_fed_byte_by_byte_are_checked_alike),
-        cmocka_unit_test(test_telemetry_is_signed_and_passes_the_librarys_check),
+        cmocka_unit_test(test_low_rate_telemetry_is_signed_and_high_rate_is_not_by_default),
+        cmocka_unit_test(test_with_sign_all_every_frame_is_signed_and_passes_the_librarys_check),
+        cmocka_unit_test(test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted),
+        cmocka_unit_test(test_calls_in_the_same_tick_share_the_budget),
+        cmocka_unit_test(test_a_steady_flood_crowds_out_our_commands_and_the_failsafe_stops_the_rover),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
