@@ -225,7 +225,11 @@ class FirmwareCore:
 
     def link_rx(self, data: bytes, now_us: int) -> None:
         """Bytes the rover's radio received at ``now_us`` (µs since boot): MAVLink frames,
-        possibly cut or corrupted; the core parses and acts on whole, valid frames."""
+        possibly cut or corrupted; the core parses and acts on whole, valid frames. Called
+        every tick, with no bytes too: a signed frame held over from the last tick (over its
+        check budget) is checked then."""
+        if not data:
+            self._lib.rc_link_rx(self._p_link, self._p_ctx, b"", 0, now_us & 0xFFFFFFFF)
         for k in range(0, len(data), 0xFFFF):
             chunk = data[k : k + 0xFFFF]
             self._lib.rc_link_rx(self._p_link, self._p_ctx, chunk, len(chunk), now_us & 0xFFFFFFFF)

@@ -93,8 +93,9 @@ class Link:
         t = self.k * TICK
         t_us = round(t * 1e6)
         ours = [bytes(m.get_msgbuf()) for m in self.rover_view.feed(self.session.tick(t, inp))]
-        frames = ours + extra
-        self.rng.shuffle(frames)  # the strangers' frames anywhere among ours
+        frames = list(ours)
+        for f in extra:  # the strangers' frames anywhere among ours (ours stay in order)
+            frames.insert(int(self.rng.integers(0, len(frames) + 1)), f)
         core = self.core
         core.t_us[0] = t_us
         core.inputs_i16[:] = AT_REST
@@ -266,24 +267,25 @@ def test_ground_station_rejects_unsigned_status_but_takes_unsigned_streams_from_
 
 
 def test_the_ground_stations_uplink_fits_one_check_per_tick():
-    """The Mega's budget (one signature check a tick) against our own uplink, no stranger:
-    every command is obeyed; the few frames that came in the same tick as another (a
-    HEARTBEAT, an arm with its MANUAL_CONTROL) are skipped, and a skipped command is retried."""
+    """The Mega's budget (one signature check a tick) against our own uplink, no stranger: a
+    command sent with a MANUAL_CONTROL or HEARTBEAT in the same tick waits one tick (held
+    over), so arm and disarm take effect within two ticks; only a periodic frame is ever
+    skipped (a third in one tick), and nothing is refused."""
     link = Link(KEY, KEY, checks_per_tick=1)
     while link.k * TICK < 7.0 - 1e-9:
         link.step([], _operator(link.k * TICK))
     k_arm, k_disarm = round(T_ARM / TICK), round(T_DISARM / TICK)
-    retry = round(0.5 / TICK) + 1  # the ground station's COMMAND_RETRY_S, and a tick
     modes = link.modes
-    assert "armed" in modes[k_arm : k_arm + retry]
-    first_armed = modes.index("armed", k_arm)
+    first_armed = modes.index("armed")
+    assert k_arm <= first_armed <= k_arm + 1
     assert set(modes[first_armed:k_disarm]) == {"armed"}
-    assert "disarmed" in modes[k_disarm : k_disarm + retry]
-    assert modes[-1] == "disarmed"
+    assert modes.index("disarmed", k_disarm) <= k_disarm + 1
+    assert set(modes[k_disarm + 2 :]) == {"disarmed"}
     c = link.core.link_counters()
     assert (c["sign_unsigned"], c["sign_bad"], c["sign_replay"]) == (0, 0, 0)
-    # skipped: at most one frame per tick in which the ground sent two or more
-    assert c["sign_skipped"] <= c["frames_ok"] // 4
+    # skipped: at most one frame per tick in which the ground sent three (HEARTBEAT, command,
+    # MANUAL_CONTROL); the ground's heartbeats come once a second
+    assert c["sign_skipped"] <= 7
 
 
 def test_rover_without_our_key_is_a_stranger_to_the_ground_station():

@@ -19,7 +19,9 @@
  * dropped unread and counted by reason (sign_unsigned, sign_bad, sign_replay); nothing passes
  * unsigned, HEARTBEAT included. A check costs ~6 ms on the Mega, so at most checks_per_tick
  * signed frames are checked per tick (all rc_link_rx calls with the same now_us; 1 after
- * rc_link_signing_set): any more are dropped unchecked and counted (sign_skipped). Frames sent
+ * rc_link_signing_set): of the frames beyond, one is held over and checked first on the next
+ * rc_link_rx call of a later tick (a command before a MANUAL_CONTROL or HEARTBEAT, else the
+ * newest), the others are dropped unchecked and counted (sign_skipped). Frames sent
  * are signed if low-rate (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE);
  * the 10-25 Hz ATTITUDE and SB_* streams only with sign_all (rc_link_signing_config). The
  * counters go out in SYS_STATUS errors_count1..4. The check is rc_link's own (the library's parse-time check and
@@ -40,6 +42,9 @@ extern "C" {
 #define RC_LINK_STREAM_COUNT 10
 #define RC_LINK_SIGN_STREAMS 4  /* remote (sysid, compid, link id) streams remembered */
 #define RC_LINK_KEY_LEN 32
+/* Payload bytes a frame held over to the next tick may carry (COMMAND_LONG's 33, the longest
+ * command we take); a longer frame over the budget is skipped. */
+#define RC_LINK_HOLD_PAYLOAD 33
 /* A new stream is taken if its timestamp is at most this far behind ours (the MAVLink
  * spec's one minute), in 10 us units. */
 #define RC_LINK_SIGN_NEW_STREAM_LIMIT 6000000u
@@ -66,6 +71,16 @@ typedef struct {
     uint8_t pad[4];
 } rc_link_sign_stream;
 
+/* A signed frame that came over the tick's check budget, kept to be checked first on the
+ * next tick (a compact copy of its mavlink_message_t). */
+typedef struct {
+    uint8_t used;
+    uint8_t header[MAVLINK_NUM_HEADER_BYTES]; /* magic .. msgid, as in mavlink_message_t */
+    uint8_t payload[RC_LINK_HOLD_PAYLOAD];
+    uint8_t ck[2];
+    uint8_t signature[MAVLINK_SIGNATURE_BLOCK_LEN];
+} rc_link_held_frame;
+
 typedef struct {
     uint8_t key[RC_LINK_KEY_LEN];
     uint64_t timestamp;         /* ours: 10 us units since 2015-01-01 UTC, never goes back */
@@ -78,6 +93,7 @@ typedef struct {
     uint8_t checks_used;        /* checks made in the tick at check_tick_us */
     uint32_t check_tick_us;     /* now_us of the tick the checks were counted in */
     rc_link_sign_stream stream[RC_LINK_SIGN_STREAMS];
+    rc_link_held_frame held;
 } rc_link_signing;
 
 typedef struct {
@@ -119,7 +135,9 @@ typedef struct {
 /* Reset the link state; sysid/compid are this rover's MAVLink ids. */
 void rc_link_init(rc_link *link, uint8_t system_id, uint8_t component_id);
 
-/* Parse received bytes at now_us and act on complete frames (commands go to the core). */
+/* Parse received bytes at now_us and act on complete frames (commands go to the core). Call
+ * it every tick, with n = 0 when nothing arrived: a frame held over the last tick's check
+ * budget is checked on the first call of a later tick. */
 void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, uint32_t now_us);
 
 /* Write the frames due at now_us into buf (at most cap bytes, whole frames only); returns the

@@ -326,21 +326,63 @@ static void on_frame(rc_link *link, rc_ctx *core, const mavlink_message_t *m, ui
     }
 }
 
+/* Whether a frame of msgid is one of the ground station's periodic ones (a newer one follows
+ * within 40 ms or 1 s), which a held command is not given up for. */
+static int periodic(uint32_t msgid) {
+    return msgid == MAVLINK_MSG_ID_MANUAL_CONTROL || msgid == MAVLINK_MSG_ID_HEARTBEAT;
+}
+
+/* A frame over the tick's budget: held over to the next tick if it fits and ranks no lower
+ * than the one held (a command before a periodic frame, else the newer), else skipped. */
+static void hold_frame(rc_link *link, const mavlink_message_t *m) {
+    rc_link_held_frame *h = &link->signing.held;
+    const uint32_t held_id =
+        (uint32_t)h->header[9] << 16 | (uint32_t)h->header[8] << 8 | h->header[7];
+    const int held_is_command = h->used && !periodic(held_id);
+    if (m->len > RC_LINK_HOLD_PAYLOAD || (held_is_command && periodic(m->msgid))) {
+        link->sign_skipped++;
+        return;
+    }
+    if (h->used) link->sign_skipped++; /* the one it replaces */
+    h->used = 1;
+    memcpy(h->header, &m->magic, MAVLINK_NUM_HEADER_BYTES);
+    memcpy(h->payload, _MAV_PAYLOAD(m), m->len);
+    memcpy(h->ck, m->ck, 2);
+    memcpy(h->signature, m->signature, MAVLINK_SIGNATURE_BLOCK_LEN);
+}
+
+/* Check a frame (with the tick's budget) and act on it, or count why not. */
+static void take_frame(rc_link *link, rc_ctx *core, const mavlink_message_t *m,
+                       uint32_t now_us) {
+    switch (rc_link_signing_check(link, m, now_us)) {
+    case RC_SIGN_OK: on_frame(link, core, m, now_us); break;
+    case RC_SIGN_UNSIGNED: link->sign_unsigned++; break;
+    case RC_SIGN_BAD: link->sign_bad++; break;
+    case RC_SIGN_SKIPPED: hold_frame(link, m); break;
+    default: link->sign_replay++; break;
+    }
+}
+
 void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, uint32_t now_us) {
     mavlink_message_t frame;
     mavlink_status_t frame_status;
+    rc_link_held_frame *h = &link->signing.held;
+    if (h->used && link->signing.check_tick_us != now_us) {
+        /* last tick's held frame goes first: it came before anything in this call */
+        memset(&frame, 0, sizeof frame);
+        memcpy(&frame.magic, h->header, MAVLINK_NUM_HEADER_BYTES);
+        memcpy(_MAV_PAYLOAD_NON_CONST(&frame), h->payload, frame.len);
+        memcpy(frame.ck, h->ck, 2);
+        memcpy(frame.signature, h->signature, MAVLINK_SIGNATURE_BLOCK_LEN);
+        h->used = 0;
+        take_frame(link, core, &frame, now_us);
+    }
     for (uint16_t k = 0; k < n; ++k) {
         const uint8_t r = mavlink_frame_char_buffer(&link->rx_msg, &link->rx_status, data[k],
                                                     &frame, &frame_status);
         if (r == MAVLINK_FRAMING_OK) {
             link->frames_ok++;
-            switch (rc_link_signing_check(link, &frame, now_us)) {
-            case RC_SIGN_OK: on_frame(link, core, &frame, now_us); break;
-            case RC_SIGN_UNSIGNED: link->sign_unsigned++; break;
-            case RC_SIGN_BAD: link->sign_bad++; break;
-            case RC_SIGN_SKIPPED: link->sign_skipped++; break;
-            default: link->sign_replay++; break;
-            }
+            take_frame(link, core, &frame, now_us);
         } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
             link->frames_bad++;
         }

@@ -268,16 +268,17 @@ static uint16_t arm_frame(signer *g, uint8_t *buf) {
 static const uint8_t OTHER_KEY[32] = {9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9,
                                       9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9};
 
-/* Signature checks made since the counters were c0: frames parsed minus those refused before
- * a check (unsigned, skipped). */
+/* Frames parsed since the counters were ok0, uns0, skip0 less those refused before a check
+ * (unsigned, skipped): the checks made, plus the frame now held over, if any. */
 static uint32_t checks_since(const rc_link *l, uint32_t ok0, uint32_t uns0, uint32_t skip0) {
     return (rc_link_counter(l, RC_LINK_FRAMES_OK) - ok0) -
            (rc_link_counter(l, RC_LINK_SIGN_UNSIGNED) - uns0) -
            (rc_link_counter(l, RC_LINK_SIGN_SKIPPED) - skip0);
 }
 
-/* A burst of 10 strangers' frames and one of ours in one rx call, with a budget of n: n checks,
- * the other 11 - n frames skipped unchecked and counted. */
+/* A burst of 10 strangers' frames and one of ours in one rx call, with a budget of n < 11: n
+ * checks; of the other 11 - n, the last is held over and checked first on the next tick, the
+ * rest skipped unchecked and counted. Ours is obeyed either way, a stranger's never. */
 static void burst(int n, int ours_first) {
     bench b;
     bench_init(&b, 1);
@@ -292,18 +293,19 @@ static void burst(int n, int ours_first) {
     if (!ours_first) len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
     feed(&b, buf, len);
     assert_int_equal(rc_link_counter(&b.link, RC_LINK_FRAMES_OK), 11);
-    assert_int_equal(checks_since(&b.link, 0, 0, 0), (uint32_t)n);
-    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 11u - (uint32_t)n);
-    /* checked in order: ours is obeyed iff it came within the budget; never a stranger's */
-    const int ours_checked = ours_first || n == 11;
+    assert_int_equal(b.link.signing.held.used, 1);
+    assert_int_equal(checks_since(&b.link, 0, 0, 0) - 1u, (uint32_t)n); /* 1: the held one */
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 10u - (uint32_t)n);
     assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_BAD),
-                     (uint32_t)(ours_checked ? n - 1 : n));
-    assert_int_equal(b.link.have_manual, ours_checked);
-    if (ours_checked) assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
-    /* the next tick has a fresh budget */
-    uint8_t one[40];
-    feed(&b, one, manual_frame(&gcs, 200, one));
-    assert_near(b.link.speed_ref, 200 * 2.5 / 1000.0, 1e-6);
+                     (uint32_t)(ours_first ? n - 1 : n));
+    assert_int_equal(b.link.have_manual, ours_first);
+    /* the next tick, no new bytes: the held frame is checked */
+    feed(&b, buf, 0);
+    assert_int_equal(b.link.signing.held.used, 0);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_BAD), (uint32_t)n);
+    assert_int_equal(b.link.have_manual, 1);
+    assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 10u - (uint32_t)n);
 }
 
 static void test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted(void **state) {
@@ -311,36 +313,57 @@ static void test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted(v
     burst(1, 0);
     burst(1, 1);
     burst(3, 0);
-    burst(11, 0);
+    burst(10, 1);
 }
 
-/* A rx call split in two (the ring wrapping) in the same tick shares the tick's budget. */
-static void test_calls_in_the_same_tick_share_the_budget(void **state) {
+/* Calls in the same tick (the ring wrapping) share its budget; the frame over it waits a tick;
+ * unsigned frames cost no check and use none of the budget. */
+static void test_calls_in_the_same_tick_share_the_budget_and_one_frame_waits(void **state) {
     (void)state;
     bench b;
     bench_init(&b, 1);
     signer gcs;
     signer_init(&gcs, SV_KEY, 255, SV_TS);
-    uint8_t f1[40], f2[40];
-    const uint16_t n1 = manual_frame(&gcs, 100, f1), n2 = manual_frame(&gcs, 300, f2);
-    rc_link_rx(&b.link, &b.r.ctx, f1, n1, b.r.in.t_us);
-    rc_link_rx(&b.link, &b.r.ctx, f2, n2, b.r.in.t_us);
+    uint8_t f[40];
+    rc_link_rx(&b.link, &b.r.ctx, f, manual_frame(&gcs, 100, f), b.r.in.t_us);
+    rc_link_rx(&b.link, &b.r.ctx, f, manual_frame(&gcs, 300, f), b.r.in.t_us);
     assert_near(b.link.speed_ref, 100 * 2.5 / 1000.0, 1e-6);
-    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 1);
-    /* unsigned frames cost no check and do not use the budget */
     rig_tick(&b.r);
-    FEED(&b, SV_MANUAL_UNSIGNED);
-    b.r.in.t_us -= b.r.tick_us; /* the same tick again */
-    feed(&b, f2, manual_frame(&gcs, 300, f2));
+    FEED(&b, SV_MANUAL_UNSIGNED); /* next tick: the held 300 first, then this one refused */
     assert_near(b.link.speed_ref, 300 * 2.5 / 1000.0, 1e-6);
     assert_counts(&b, 1, 0, 0);
+    FEED(&b, SV_MANUAL_UNSIGNED);
+    b.r.in.t_us -= b.r.tick_us; /* the same tick again: its budget is untouched */
+    feed(&b, f, manual_frame(&gcs, 500, f));
+    assert_near(b.link.speed_ref, 500 * 2.5 / 1000.0, 1e-6);
+    assert_counts(&b, 2, 0, 0);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 0);
 }
 
-/* Armed and driving, then a stranger floods 10 frames a tick ahead of ours: the tick never
- * checks more than one, our commands are crowded out, and the failsafe stops the rover. */
-static void test_a_steady_flood_crowds_out_our_commands_and_the_failsafe_stops_the_rover(
-    void **state) {
+/* A command over the budget is held in preference to a MANUAL_CONTROL (which a newer one
+ * follows within 40 ms): arm + drive in one tick arms on the next. */
+static void test_a_command_over_the_budget_waits_before_a_manual_control(void **state) {
     (void)state;
+    bench b;
+    bench_init(&b, 1);
+    signer gcs;
+    signer_init(&gcs, SV_KEY, 255, SV_TS);
+    uint8_t buf[160];
+    uint16_t len = manual_frame(&gcs, 400, buf);
+    len = (uint16_t)(len + arm_frame(&gcs, buf + len));
+    len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
+    feed(&b, buf, len);
+    assert_int_equal(b.r.out.mode, RC_MODE_DISARMED);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED), 1); /* the 2nd drive */
+    feed(&b, buf, 0);
+    assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+}
+
+/* Armed and driving, then a stranger floods 10 full-reverse frames a tick. Ours last in the
+ * tick: held over and obeyed a tick late, the rover drives on. Ours first: crowded out (the
+ * strangers' later frames take the hold), and the failsafe stops the rover. Either way no
+ * tick checks more than one frame and no stranger's frame is obeyed. */
+static void flood(int ours_first) {
     bench b;
     bench_init(&b, 1);
     signer gcs, stranger;
@@ -356,22 +379,40 @@ static void test_a_steady_flood_crowds_out_our_commands_and_the_failsafe_stops_t
     int saw_failsafe = 0, last_armed = -1;
     for (int t = 0; t < flood_ticks; ++t) {
         uint16_t len = 0;
-        for (int k = 0; k < 10; ++k) len = (uint16_t)(len + manual_frame(&stranger, 1000, buf + len));
-        len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
+        if (ours_first) len = manual_frame(&gcs, 400, buf);
+        for (int k = 0; k < 10; ++k) len = (uint16_t)(len + manual_frame(&stranger, -1000, buf + len));
+        if (!ours_first) len = (uint16_t)(len + manual_frame(&gcs, 400, buf + len));
         const uint32_t ok0 = rc_link_counter(&b.link, RC_LINK_FRAMES_OK);
         const uint32_t uns0 = rc_link_counter(&b.link, RC_LINK_SIGN_UNSIGNED);
         const uint32_t skip0 = rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED);
+        const int held0 = b.link.signing.held.used;
         feed(&b, buf, len);
-        assert_true(checks_since(&b.link, ok0, uns0, skip0) <= 1u);
-        assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_SKIPPED) - skip0, 10);
+        /* checks this tick: parsed - unsigned - skipped - (held now - held before) */
+        const uint32_t checks = checks_since(&b.link, ok0, uns0, skip0) -
+                                (uint32_t)(b.link.signing.held.used - held0);
+        assert_true(checks <= 1u);
+        assert_true(b.r.out.speed_ref_mps >= 0.0f);
         saw_failsafe |= b.r.out.mode == RC_MODE_FAILSAFE;
         if (b.r.out.mode == RC_MODE_ARMED) last_armed = t;
     }
-    /* armed no longer than the failsafe timeout after the last command got through */
-    assert_true(last_armed < rig_ticks_for(&b.r, b.r.p.failsafe_timeout_s) + 1);
-    assert_true(saw_failsafe);
-    assert_int_equal(b.r.out.mode, RC_MODE_DISARMED); /* braked, still: disarmed */
+    if (ours_first) {
+        /* armed no longer than the failsafe timeout after the last command got through */
+        assert_true(last_armed < rig_ticks_for(&b.r, b.r.p.failsafe_timeout_s) + 1);
+        assert_true(saw_failsafe);
+        assert_int_equal(b.r.out.mode, RC_MODE_DISARMED); /* braked, still: disarmed */
+    } else {
+        assert_false(saw_failsafe);
+        assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+        assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
+    }
     assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_REPLAY), 0);
+}
+
+static void test_a_steady_flood_never_passes_the_budget_and_ends_in_our_control_or_failsafe(
+    void **state) {
+    (void)state;
+    flood(0);
+    flood(1);
 }
 
 int main(void) {
@@ -385,8 +426,9 @@ int main(void) {
         cmocka_unit_test(test_low_rate_telemetry_is_signed_and_high_rate_is_not_by_default),
         cmocka_unit_test(test_with_sign_all_every_frame_is_signed_and_passes_the_librarys_check),
         cmocka_unit_test(test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted),
-        cmocka_unit_test(test_calls_in_the_same_tick_share_the_budget),
-        cmocka_unit_test(test_a_steady_flood_crowds_out_our_commands_and_the_failsafe_stops_the_rover),
+        cmocka_unit_test(test_calls_in_the_same_tick_share_the_budget_and_one_frame_waits),
+        cmocka_unit_test(test_a_command_over_the_budget_waits_before_a_manual_control),
+        cmocka_unit_test(test_a_steady_flood_never_passes_the_budget_and_ends_in_our_control_or_failsafe),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
