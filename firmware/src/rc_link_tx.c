@@ -9,8 +9,9 @@
 typedef struct {
     uint8_t *buf;
     uint16_t cap, used;
-    uint8_t sign;     /* signing on */
-    uint8_t sign_all; /* ... for every frame, not only the low-rate ones */
+    uint8_t sign;      /* signing on */
+    uint8_t sign_all;  /* ... for every frame, not only the low-rate ones */
+    uint8_t sign_left; /* frames this tick may still sign (the check budget's share) */
     uint32_t now_us;
 } tx_buffer;
 
@@ -33,13 +34,18 @@ static int signs(const tx_buffer *tx, uint32_t msgid) {
 /* Whether a frame of message msgid with up to payload_len bytes of payload fits: checked
  * before packing, so a frame that must wait costs nothing and takes no sequence number. */
 static int room(const tx_buffer *tx, uint32_t msgid, uint16_t payload_len) {
-    const uint16_t extra = signs(tx, msgid) ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u;
+    const int sign = signs(tx, msgid);
+    if (sign && !tx->sign_left) return 0; /* waits for a tick with no SHA-256 spent yet */
+    const uint16_t extra = sign ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u;
     return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + extra + payload_len <= tx->cap;
 }
 
 /* Append the packed msg; room() has been checked for its message, so it fits. */
 static int put(rc_link *link, tx_buffer *tx, mavlink_message_t *msg) {
-    if (signs(tx, msg->msgid)) rc_link_sign_msg(link, msg, tx->now_us);
+    if (signs(tx, msg->msgid)) {
+        rc_link_sign_msg(link, msg, tx->now_us);
+        if (tx->sign_left != 0xFFu) tx->sign_left--;
+    }
     tx->used = (uint16_t)(tx->used + mavlink_msg_to_send_buffer(tx->buf + tx->used, msg));
     return 1;
 }
@@ -243,7 +249,13 @@ static int send_ack(rc_link *l, tx_buffer *tx) {
 
 uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_outputs *o,
                     uint8_t *buf, uint16_t cap, uint32_t now_us) {
-    tx_buffer tx = {buf, cap, 0, l->signing.enabled, l->signing.sign_all, now_us};
+    /* With a check budget, signing shares it: one signature (~6 ms on the Mega) a tick, and
+     * none in a tick that has already checked a frame; the frame stays due (SIGNING.md). */
+    const rc_link_signing *sg = &l->signing;
+    const uint8_t sign_left = !sg->checks_per_tick ? 0xFFu
+                              : (sg->check_tick_us == now_us && sg->checks_used) ? 0u
+                                                                                  : 1u;
+    tx_buffer tx = {buf, cap, 0, sg->enabled, sg->sign_all, sign_left, now_us};
     const float dt = l->tx_started ? (float)(uint32_t)(now_us - l->last_tx_us) * 1e-6f : 0.0f;
     if (!l->tx_started) {
         /* stagger the streams (stream s first due s x 13 ms later, within its period), so

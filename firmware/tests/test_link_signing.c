@@ -150,7 +150,9 @@ static int low_rate(uint32_t msgid) {
 static void check_telemetry(int sign_all) {
     bench b;
     bench_init(&b, 1);
-    rc_link_signing_config(&b.link, 1, (uint8_t)sign_all);
+    /* sign_all is for a processor that can afford it: no budget (with one, the streams would
+     * queue behind one signature a tick) */
+    rc_link_signing_config(&b.link, sign_all ? 0 : 1, (uint8_t)sign_all);
     FEED(&b, SV_MANUAL_OK);
     FEED(&b, SV_MANUAL_UNSIGNED);
     FEED(&b, SV_ARM_OTHER_KEY);
@@ -274,6 +276,40 @@ static uint32_t checks_since(const rc_link *l, uint32_t ok0, uint32_t uns0, uint
     return (rc_link_counter(l, RC_LINK_FRAMES_OK) - ok0) -
            (rc_link_counter(l, RC_LINK_SIGN_UNSIGNED) - uns0) -
            (rc_link_counter(l, RC_LINK_SIGN_SKIPPED) - skip0);
+}
+
+/* Transmit shares the budget: a tick that checked a frame signs none, the others one at most
+ * (a due HEARTBEAT, SYS_STATUS or BATTERY_STATUS waits a tick), and every low-rate frame
+ * still goes out (2 s: 2 of each at 1 Hz). */
+static void test_telemetry_signs_at_most_one_frame_a_tick_and_none_after_a_check(void **st) {
+    (void)st;
+    bench b;
+    bench_init(&b, 1);
+    signer gcs;
+    signer_init(&gcs, SV_KEY, 255, SV_TS);
+    mavlink_message_t rx, m;
+    mavlink_status_t ps, out_st;
+    memset(&ps, 0, sizeof ps);
+    int low_rate_n = 0;
+    for (int tick = 0; tick < 200; ++tick) {
+        uint8_t up[40], buf[512];
+        const int checked = tick % 2 == 0; /* our frame every other tick: half the ticks */
+        if (checked) rc_link_rx(&b.link, &b.r.ctx, up, manual_frame(&gcs, 0, up), b.r.in.t_us);
+        rc_tick(&b.r.ctx, &b.r.in, &b.r.out);
+        const uint16_t len = rc_link_tx(&b.link, &b.r.ctx, &b.r.in, &b.r.out, buf, sizeof buf,
+                                        b.r.in.t_us);
+        b.r.in.t_us += b.r.tick_us;
+        int signed_n = 0;
+        for (uint16_t k = 0; k < len; ++k) {
+            if (mavlink_frame_char_buffer(&rx, &ps, buf[k], &m, &out_st) == MAVLINK_FRAMING_OK) {
+                signed_n += (m.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0;
+                low_rate_n += low_rate(m.msgid);
+            }
+        }
+        assert_true(signed_n <= (checked ? 0 : 1));
+    }
+    assert_true(low_rate_n >= 6);
+    assert_int_equal(rc_link_counter(&b.link, RC_LINK_SIGN_BAD), 0);
 }
 
 /* A burst of 10 strangers' frames and one of ours in one rx call, with a budget of n < 11: n
@@ -425,6 +461,7 @@ int main(void) {
         cmocka_unit_test(test_frames_fed_byte_by_byte_are_checked_alike),
         cmocka_unit_test(test_low_rate_telemetry_is_signed_and_high_rate_is_not_by_default),
         cmocka_unit_test(test_with_sign_all_every_frame_is_signed_and_passes_the_librarys_check),
+        cmocka_unit_test(test_telemetry_signs_at_most_one_frame_a_tick_and_none_after_a_check),
         cmocka_unit_test(test_a_burst_gets_at_most_the_ticks_checks_and_the_rest_is_counted),
         cmocka_unit_test(test_calls_in_the_same_tick_share_the_budget_and_one_frame_waits),
         cmocka_unit_test(test_a_command_over_the_budget_waits_before_a_manual_control),
