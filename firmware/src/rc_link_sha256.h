@@ -76,30 +76,38 @@ static inline uint32_t rc_small_sigma1(uint32_t x) { /* ror 17 ^ ror 19 ^ shr 10
     return rc_r1(rc_r16(x)) ^ rc_r1(rc_r1(rc_r1(rc_r16(x)))) ^ rc_s1(rc_s1(x >> 8));
 }
 
-/* One 64-byte block (the schedule's last 16 words in w, a ring). */
+/* The schedule's word for round i (the last 16 in w, a ring), computed in place from 16 on. */
+static inline uint32_t rc_sha_w(uint32_t w[16], uint8_t i) {
+    if (i < 16) return w[i];
+    const uint32_t w15 = w[(i - 15u) & 15u], w2 = w[(i - 2u) & 15u];
+    return w[i & 15u] += rc_small_sigma0(w15) + w[(i - 7u) & 15u] + rc_small_sigma1(w2);
+}
+
+/* One round with the working variables renamed instead of moved: 8 rounds make a full turn,
+ * so the 7 32-bit moves per round (28 byte moves, mostly spills on the AVR) disappear. */
+#define RC_SHA_ROUND(a, b, c, d, e, f, g, h, i)                                               \
+    do {                                                                                       \
+        const uint32_t t1_ = h + rc_big_sigma1(e) + ((e & f) ^ (~e & g)) + RC_SHA_K(i) +        \
+                             rc_sha_w(w, (uint8_t)(i));                                        \
+        d += t1_;                                                                              \
+        h = t1_ + rc_big_sigma0(a) + ((a & b) ^ (a & c) ^ (b & c));                            \
+    } while (0)
+
+/* One 64-byte block. */
 static void RC_SHA_OPT rc_sha256_block(rc_sha256 *s) {
     uint32_t w[16];
     for (uint8_t i = 0; i < 16; ++i) w[i] = rc_sha_word(&s->block[4u * i]);
     uint32_t a = s->h[0], b = s->h[1], c = s->h[2], d = s->h[3];
     uint32_t e = s->h[4], f = s->h[5], g = s->h[6], h = s->h[7];
-    for (uint8_t i = 0; i < 64; ++i) {
-        uint32_t x;
-        if (i < 16) {
-            x = w[i];
-        } else {
-            const uint32_t w15 = w[(i - 15u) & 15u], w2 = w[(i - 2u) & 15u];
-            x = w[i & 15u] += rc_small_sigma0(w15) + w[(i - 7u) & 15u] + rc_small_sigma1(w2);
-        }
-        const uint32_t t1 = h + rc_big_sigma1(e) + ((e & f) ^ (~e & g)) + RC_SHA_K(i) + x;
-        const uint32_t t2 = rc_big_sigma0(a) + ((a & b) ^ (a & c) ^ (b & c));
-        h = g;
-        g = f;
-        f = e;
-        e = d + t1;
-        d = c;
-        c = b;
-        b = a;
-        a = t1 + t2;
+    for (uint8_t i = 0; i < 64; i = (uint8_t)(i + 8u)) {
+        RC_SHA_ROUND(a, b, c, d, e, f, g, h, i);
+        RC_SHA_ROUND(h, a, b, c, d, e, f, g, i + 1u);
+        RC_SHA_ROUND(g, h, a, b, c, d, e, f, i + 2u);
+        RC_SHA_ROUND(f, g, h, a, b, c, d, e, i + 3u);
+        RC_SHA_ROUND(e, f, g, h, a, b, c, d, i + 4u);
+        RC_SHA_ROUND(d, e, f, g, h, a, b, c, i + 5u);
+        RC_SHA_ROUND(c, d, e, f, g, h, a, b, i + 6u);
+        RC_SHA_ROUND(b, c, d, e, f, g, h, a, i + 7u);
     }
     s->h[0] += a;
     s->h[1] += b;
