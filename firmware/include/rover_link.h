@@ -23,7 +23,8 @@
  * rc_link_rx call of a later tick (a command before a MANUAL_CONTROL or HEARTBEAT, else the
  * newest), the others are dropped unchecked and counted (sign_skipped). Frames sent
  * are signed if low-rate (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE);
- * the 10-25 Hz ATTITUDE and SB_* streams only with sign_all (rc_link_signing_config). The
+ * the 10-25 Hz ATTITUDE and SB_* streams only with sign_all (rc_link_signing_config); with a
+ * budget, one a tick and none in a tick that checked a frame (the frame stays due). The
  * counters go out in SYS_STATUS errors_count1..4. The check is rc_link's own (the library's parse-time check and
  * signing code stay compiled out on the AVR, mavlink_avr.h), so host and Mega behave alike.
  */
