@@ -216,6 +216,12 @@ static void link_rx(const uint8_t *data, uint8_t n, uint32_t now_us);
  * command never looks newer than the samples it is ticked with (the failsafe timer). */
 static void radio_rx(uint32_t now_us) {
     const uint8_t head = rx_head; /* one byte: an atomic snapshot */
+    if (rx_tail == head) {
+        /* nothing arrived: still one call, so a signed frame held over from the last tick's
+         * check budget is checked now, not when the next bytes come (SIGNING.md) */
+        link_rx(rx_ring, 0, now_us);
+        return;
+    }
     while (rx_tail != head) {
         const uint8_t tail = rx_tail;
         const uint8_t n = head > tail ? (uint8_t)(head - tail) : (uint8_t)(RING_SIZE - tail);
