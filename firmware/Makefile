@@ -154,3 +154,15 @@ clean:
 	rm -rf build
 
 include hil/hil.mk
+
+# What MAVLink signing costs on the ATmega2560 (SIGNING.md): avr/signing_bench.c in simavr,
+# 3-8 min, not part of `make test`.
+build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h \
+		tests/signing_vectors.h
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -Itests -Wno-error $(AVR_LDFLAGS) avr/signing_bench.c avr/mavlink_avr.c \
+		$(SRC) -o $@ -lm
+
+avr-signing-bench: build/avr/signing_bench.elf
+	simavr -m $(AVR_MCU) -f $(AVR_F_CPU) $<
+.PHONY: avr-signing-bench
