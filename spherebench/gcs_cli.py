@@ -43,11 +43,18 @@ def pendulum_filter() -> Any:
     return PendulumKalman()
 
 
-def battery_estimator() -> Any:
-    """The ground's battery estimator with the pack's datasheet model (thesis table 3.6)."""
+def battery_estimator(calibration: str | None = None) -> Any:
+    """The ground's battery estimator with the pack's datasheet model (thesis table 3.6) and,
+    given a divider calibration file (estimator.battery_calibration, made at the bench with a
+    reference voltmeter), its gain; one-line CalibrationError for a bad file."""
     from estimator.battery import BatteryEstimator, EstimatorParams
 
-    return BatteryEstimator(EstimatorParams.from_pack())
+    if calibration is None:
+        return BatteryEstimator(EstimatorParams.from_pack())
+    from spherebench.bench_battery import read_calibration
+
+    gain = read_calibration(calibration).gain
+    return BatteryEstimator(EstimatorParams.from_pack(voltage_scale=gain))
 
 
 def open_station(
@@ -67,7 +74,7 @@ def open_station(
         log=log,
         forward=open_mavlink_out(getattr(args, "mavlink_out", None)),
         pendulum=pendulum_filter(),
-        battery=battery_estimator(),
+        battery=battery_estimator(getattr(args, "battery_calibration", None)),
         on_event=_print_event,
         wall_us=lambda now: round((now - _MONO0 + _WALL0) * 1e6),
     )
@@ -206,6 +213,10 @@ def run_gcs(args: argparse.Namespace) -> dict:
     from spherebench.keygen import gcs_signing
 
     gcs_signing(args)  # so is a bad signing key file
+    if args.battery_calibration is not None:
+        from spherebench.bench_battery import read_calibration
+
+        read_calibration(args.battery_calibration)  # a bad file is refused before anything opens
     started = time.time()
     source = _input(args)
     station: GroundStation | None = None
@@ -352,6 +363,10 @@ def add_parsers(sub: Any) -> None:
     g.add_argument("--joystick-index", type=int, default=0, help="SDL joystick index")
     g.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
     g.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
+    g.add_argument(
+        "--battery-calibration", metavar="FILE.toml",
+        help="the pack voltage divider's calibration (README: Battery estimate)",
+    )  # fmt: skip
     g.add_argument("--log", metavar="FILE.tlog", help="mission log (default missions/)")
     g.add_argument("--no-log", action="store_true", help="do not log the mission")
     add_mavlink_out_argument(g)
@@ -370,6 +385,10 @@ def add_parsers(sub: Any) -> None:
     r.add_argument("--fast", action="store_true", help="as fast as possible, unpaced")
     r.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
     r.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
+    r.add_argument(
+        "--battery-calibration", metavar="FILE.toml",
+        help="the pack voltage divider's calibration (README: Battery estimate)",
+    )  # fmt: skip
     add_mavlink_out_argument(r)
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.set_defaults(func=_one_line_errors("replay", cmd_replay))

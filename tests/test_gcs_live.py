@@ -145,6 +145,10 @@ def test_replay_from_a_time_skips_what_came_before(mission, capsys):
         (["gcs", "--rover", "bad name", "--script", "x.toml"], "bad rover name"),
         (["gcs", "--rover", "r1", "--joystick"], "--script"),
         (["replay", "/nonexistent.tlog"], "nonexistent.tlog"),
+        (
+            ["gcs", "--rover", "r1", "--battery-calibration", "/nonexistent.toml", "--script", "x"],
+            "nonexistent.toml",
+        ),
         (["gcs", "--rover", "r1", "--mavlink-out", "tcp:1.2.3.4:5", "--script", "x"], "udpout"),
     ],
 )

@@ -85,3 +85,13 @@ def test_the_status_line_names_link_mode_speed_and_battery():
     line = status_line(st, 4.0)
     assert line.startswith("link connected") and "m/s" in line and "SoC" in line
     assert math.isfinite(st.battery_estimate.soc)
+
+
+def test_the_ground_battery_estimator_takes_the_benchs_divider_calibration(tmp_path):
+    from estimator.battery_calibration import calibrate, format_calibration
+
+    cal = calibrate(30.53, [30.393, 30.395, 30.391], "bench voltmeter")
+    path = tmp_path / "divider.toml"
+    path.write_text(format_calibration(cal))
+    assert battery_estimator(str(path)).p.voltage_scale == pytest.approx(cal.gain)
+    assert battery_estimator().p.voltage_scale == 1.0
