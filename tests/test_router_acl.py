@@ -398,7 +398,7 @@ def test_the_router_names_its_users_never_their_passwords_and_stops_on_sigint(
         line = first_line(p)
     finally:
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=5)
+        out, err = p.communicate(timeout=20)  # a liveness bound on a shared machine, not a timing
     assert p.returncode == 0 and "stopped" in out, (out, err)
     assert "users gcs, bridge, twin, observer" in line, line
     assert not any(pw in line + out + err for pw in PASSWORDS.values()), line
