@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from groundstation.vehicle import VehicleState
-from protocol.codec import ROVER_SYSTEM_ID, MavCodec
+from protocol.codec import ROVER_SYSTEM_ID, MavCodec, split_frames
 
 PART_NAMES = {
     "log": "mission log",
@@ -230,12 +230,10 @@ class GroundStation:
         return out
 
     def _log_uplink(self, data: bytes, now: float) -> None:
-        i, t_us = 0, self.parts.wall_us(now)
-        while i + 12 <= len(data):  # our own frames: v2, unsigned, whole
-            end = i + 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
-            self.parts.log.write(t_us, data[i:end])
+        t_us = self.parts.wall_us(now)
+        for frame in split_frames(data):  # our own frames: whole, in order
+            self.parts.log.write(t_us, frame)
             self.frames_up += 1
-            i = end
 
     # --- events -------------------------------------------------------------------------
 

@@ -341,6 +341,18 @@ class MavCodec:
 # --- MANUAL_CONTROL (protocol/spherebench.xml) -----------------------------------------------
 
 
+def split_frames(data: bytes) -> list[bytes]:
+    """Whole MAVLink v2 frames of a stream the caller made itself (v2, whole, in order: no
+    resynchronisation, for a parser of untrusted bytes use MavCodec.feed)."""
+    out, i = [], 0
+    while i + FRAME_OVERHEAD <= len(data) and data[i] == STX:
+        signature = SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0
+        end = i + FRAME_OVERHEAD + data[i + 1] + signature
+        out.append(bytes(data[i:end]))
+        i = end
+    return out
+
+
 @dataclass(frozen=True)
 class ManualCommand:
     """What a MANUAL_CONTROL frame asks of the rover."""

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from protocol.codec import split_frames
 from protocol.nrf24 import Arrival
 
 SCENARIO = "soak_full_speed"
@@ -56,16 +57,6 @@ TARGET_SETTLE_S = 6.0
 
 
 # --- pure logic ----------------------------------------------------------------------------
-
-
-def split_frames(data: bytes) -> list[bytes]:
-    """Whole MAVLink v2 frames of a stream the sender made itself (v2, whole, in order)."""
-    out, i = [], 0
-    while i + 12 <= len(data) and data[i] == 0xFD:
-        end = i + 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
-        out.append(bytes(data[i:end]))
-        i = end
-    return out
 
 
 class FrameLedger:

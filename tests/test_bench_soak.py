@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from protocol._generated import spherebench as mavlink
-from protocol.codec import MavCodec
+from protocol.codec import MavCodec, split_frames
 from protocol.nrf24 import GilbertElliott, LinkConfig, Nrf24Link
 from sim.firmware import default_params
 from sim.scenario import load_scenario
@@ -19,7 +19,6 @@ from spherebench.bench_soak import (
     FrameLedger,
     memory_growth_pct,
     run_soak,
-    split_frames,
     stop_after_cut,
 )
 from spherebench.cli import main
