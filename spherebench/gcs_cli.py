@@ -197,7 +197,7 @@ def run_gcs(args: argparse.Namespace) -> dict:
     the mission's summary (GroundStation.summary, plus the log's path)."""
     from bridge.session import check_rover
     from groundstation.app import ZenohGroundStation
-    from spherebench.live import _stop_on_signals
+    from spherebench.live import stop_on_signals
 
     rover = check_rover(args.rover)
     if args.duration is not None and not args.duration > 0:
@@ -232,7 +232,7 @@ def run_gcs(args: argparse.Namespace) -> dict:
         app = ZenohGroundStation(zs, rover, station, show=show)
         stop = threading.Event()
         until = source.finished if hasattr(source, "finished") else None
-        with _stop_on_signals(stop):
+        with stop_on_signals(stop):
             app.run(stop, args.duration, until)
         app.close()
     finally:
@@ -250,7 +250,7 @@ def run_gcs(args: argparse.Namespace) -> dict:
 def cmd_replay(args: argparse.Namespace) -> int:
     """``spherebench replay``: a mission log through the ground station as if live."""
     from groundstation.replay import Replay, replay_into
-    from spherebench.live import _stop_on_signals
+    from spherebench.live import stop_on_signals
 
     path = Path(args.tlog)
     replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view
@@ -260,7 +260,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     stop = threading.Event()
     wall0 = time.monotonic()
     try:
-        with _stop_on_signals(stop):
+        with stop_on_signals(stop):
             status = replay_into(station, replay, stop, progress.update)
     finally:
         progress.close()

@@ -159,7 +159,7 @@ def _options(args: argparse.Namespace, listen: list[str], connect: list[str]) ->
 
 
 @contextmanager
-def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
+def stop_on_signals(stop: threading.Event) -> Iterator[None]:
     """SIGINT and SIGTERM set ``stop`` instead of killing the process."""
 
     def handler(signum: int, frame: Any) -> None:
@@ -181,7 +181,7 @@ def _fail(command: str, exc: BaseException) -> int:
 def cmd_twin(args: argparse.Namespace) -> int:
     """``spherebench twin``: the live twin over Zenoh until SIGINT/SIGTERM (or --duration)."""
     stop = threading.Event()
-    with _stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
+    with stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
         return _twin(args, stop)
 
 
@@ -230,7 +230,7 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     """``spherebench bridge``: route the ground station's keys to an endpoint until
     SIGINT/SIGTERM."""
     stop = threading.Event()
-    with _stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
+    with stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
         return _bridge(args, stop)
 
 

@@ -24,10 +24,10 @@ from bridge.session import ROUTER_DEFAULT_LISTEN
 
 def cmd_router(args: argparse.Namespace) -> int:
     """``spherebench router``: run the router until SIGINT / SIGTERM."""
-    from spherebench.live import _stop_on_signals
+    from spherebench.live import stop_on_signals
 
     stop = threading.Event()
-    with _stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
+    with stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
         options = RouterOptions(
             listen=tuple(args.listen or (ROUTER_DEFAULT_LISTEN,)),
             acl=Path(args.acl),
