@@ -22,7 +22,7 @@ SRC := src/rc_core.c src/rc_estimator.c src/rc_control.c src/rc_link.c src/rc_li
 DRV_SRC := $(filter-out %_avr.c,$(wildcard avr/drivers/*.c))
 DRV_HDR := $(wildcard avr/drivers/*.h)
 HDR := include/rover_core.h include/rover_link.h src/rc_internal.h src/rc_link_internal.h \
-	$(MAVLINK_INC)/spherebench/mavlink.h
+	src/rc_link_sha256.h $(MAVLINK_INC)/spherebench/mavlink.h
 TESTS := $(wildcard tests/test_*.c)
 TEST_HDR := $(wildcard tests/*.h)
 
@@ -45,6 +45,10 @@ AVR_FLIGHT_OBJ := $(patsubst %.c,build/avr/flight/%.o,$(notdir $(AVR_SRC)))
 AVR_BENCH_OBJ := $(patsubst %.c,build/avr/bench/%.o,$(notdir $(AVR_SRC)))
 AVR_UART0_OBJ := $(patsubst %.c,build/avr/uart0/%.o,$(notdir $(AVR_SRC)))
 SIMAVR_INC ?= /usr/include/simavr
+# SHA-256's block function in AVR assembly (avr/rc_sha256_avr.S; SIGNING.md has its cost),
+# linked into every AVR image that has rc_link; the two sha256_check programs test it in simavr
+# against hashlib (tests/test_avr_sha256.py), the second with the portable C block function.
+AVR_SHA_OBJ := build/avr/rc_sha256_avr.o
 vpath %.c avr src avr/drivers
 
 .PHONY: host test avr avr-bench avr-sim avr-sim-cost clean
@@ -74,7 +78,22 @@ build/avr/flight/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -fstack-usage -c $< -o $@
 
-build/avr/rover_core.elf: $(AVR_FLIGHT_OBJ)
+$(AVR_SHA_OBJ): avr/rc_sha256_avr.S
+	@mkdir -p $(dir $@)
+	$(AVR_CC) -mmcu=$(AVR_MCU) -c $< -o $@
+
+build/avr/sha256_check.elf: avr/sha256_check.c src/rc_link_sha256.h $(AVR_SHA_OBJ)
+	$(AVR_CC) $(AVR_CFLAGS) $(AVR_LDFLAGS) $< $(AVR_SHA_OBJ) -o $@
+
+build/avr/sha256_check_c.elf: avr/sha256_check.c src/rc_link_sha256.h
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -DRC_SHA256_PORTABLE_C $(AVR_LDFLAGS) $< -o $@
+
+avr-sha-check: build/avr/sha256_check.elf build/avr/sha256_check_c.elf
+avr: avr-sha-check
+.PHONY: avr-sha-check
+
+build/avr/rover_core.elf: $(AVR_FLIGHT_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 build/avr/%.hex: build/avr/%.elf
@@ -85,7 +104,7 @@ build/avr/uart0/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -DRC_RADIO_UART0 -fstack-usage -c $< -o $@
 
-build/avr/rover_core_uart0.elf: $(AVR_UART0_OBJ)
+build/avr/rover_core_uart0.elf: $(AVR_UART0_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 build/host/simavr_pty: avr/simavr_pty.c
@@ -106,7 +125,7 @@ build/avr/bench/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -DRC_AVR_BENCH -fstack-usage -c $< -o $@
 
-build/avr/rover_core_bench.elf: $(AVR_BENCH_OBJ)
+build/avr/rover_core_bench.elf: $(AVR_BENCH_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-bench: build/avr/rover_core_bench.elf
@@ -121,7 +140,7 @@ build/avr/drvex/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -DDRV_EXAMPLE_MAIN -fstack-usage -c $< -o $@
 
-build/avr/drivers_example.elf: $(AVR_DRVEX_OBJ)
+build/avr/drivers_example.elf: $(AVR_DRVEX_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-drivers: build/avr/drivers_example.elf
@@ -140,7 +159,7 @@ build/avr/pcint/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -DRC_ENCODERS_PCINT -fstack-usage -c $< -o $@
 
-build/avr/rover_core_pcint.elf: $(AVR_PCINT_OBJ)
+build/avr/rover_core_pcint.elf: $(AVR_PCINT_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-pcint: build/avr/rover_core_pcint.elf build/avr/rover_core_pcint.hex
@@ -157,11 +176,11 @@ include hil/hil.mk
 
 # What MAVLink signing costs on the ATmega2560 (SIGNING.md): avr/signing_bench.c in simavr,
 # 3-8 min, not part of `make test`.
-build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h \
+build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h avr/rc_sha256_avr.S \
 		tests/signing_vectors.h
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -Itests -Wno-error $(AVR_LDFLAGS) avr/signing_bench.c avr/mavlink_avr.c \
-		$(SRC) -o $@ -lm
+		$(SRC) avr/rc_sha256_avr.S -o $@ -lm
 
 avr-signing-bench: build/avr/signing_bench.elf
 	simavr -m $(AVR_MCU) -f $(AVR_F_CPU) $<

@@ -64,6 +64,7 @@ def ram_symbols(nm_tool: str, elf: str) -> list[tuple[str, int]]:
 INSN = re.compile(r"^\s*([0-9a-f]+):\t(?:[0-9a-f]{2} )+\s*\t(\S+)\s*([^;]*)(?:;\s*0x([0-9a-f]+))?")
 HEADER = re.compile(r"^([0-9a-f]+) <([^>]+)>:$")
 FRAME_ALLOC = re.compile(r"r28, 0x([0-9a-f]+)", re.I)  # sbiw/subi r28, N after in r28, SPL
+FRAME_ALLOC_HIGH = re.compile(r"r29, 0x([0-9a-f]+)", re.I)  # sbci r29, N right after subi r28
 
 
 def stack_usage(su_dir: Path) -> dict[str, tuple[int, str]]:
@@ -111,6 +112,7 @@ def asm_frame(ops: list[tuple[str, str]], pc_bytes: int) -> int:
     `rcall .+0`, and a frame pointer allocation (in r28, SPL; sbiw/subi r28, N)."""
     size = pc_bytes
     saw_spl = False
+    high_byte_next = False
     for op, args in ops:
         if op == "push":
             size += 1
@@ -122,6 +124,13 @@ def asm_frame(ops: list[tuple[str, str]], pc_bytes: int) -> int:
             m = FRAME_ALLOC.search(args)
             size += int(m.group(1), 16) if m else 0
             saw_spl = False
+            high_byte_next = op == "subi"
+        elif high_byte_next and op == "sbci" and args.startswith("r29,"):
+            m = FRAME_ALLOC_HIGH.search(args)
+            size += 256 * int(m.group(1), 16) if m else 0
+            high_byte_next = False
+        else:
+            high_byte_next = False
     return size
 
 

@@ -35,7 +35,7 @@ build/avr/hil/%.o: %.c $(AVR_HDR) $(HIL_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -fstack-usage -c $< -o $@
 
-build/avr/rover_hil.elf: $(HIL_AVR_OBJ)
+build/avr/rover_hil.elf: $(HIL_AVR_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-hil: build/avr/rover_hil.elf build/avr/rover_hil.hex

@@ -13,17 +13,35 @@
 #include <string.h>
 
 #ifdef __AVR__
+/* On the AVR the block function is avr/rc_sha256_avr.S (about half the cycles of the C below,
+ * which avr-gcc spills; SIGNING.md has the figures); the C is the host's and the reference the
+ * assembly is tested against (tests/test_avr_sha256.py). RC_SHA256_PORTABLE_C keeps the C on
+ * the AVR too (the comparison build of that test). */
 #include <avr/pgmspace.h>
 #define RC_SHA_K(i) pgm_read_dword(&RC_SHA256_K[i])
 #define RC_SHA_FLASH PROGMEM
 /* the block function at -O2 inside the -Os build: 15 % fewer cycles (simavr) */
 #define RC_SHA_OPT __attribute__((optimize("O2")))
+#ifndef RC_SHA256_PORTABLE_C
+#define RC_SHA256_ASM 1
+#endif
 #else
 #define RC_SHA_OPT
 #define RC_SHA_K(i) RC_SHA256_K[i]
 #define RC_SHA_FLASH
 #endif
 
+typedef struct {
+    uint32_t h[8];
+    uint8_t block[64];
+    uint32_t len; /* bytes hashed so far */
+} rc_sha256;
+
+#ifdef RC_SHA256_ASM
+/* avr/rc_sha256_avr.S: h (native words) updated with one block (big-endian words). */
+void rc_sha256_block_avr(uint32_t h[8], const uint8_t block[64]);
+static inline void rc_sha256_block(rc_sha256 *s) { rc_sha256_block_avr(s->h, s->block); }
+#else
 static const uint32_t RC_SHA256_K[64] RC_SHA_FLASH = {
     0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4,
     0xab1c5ed5, 0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe,
@@ -37,21 +55,8 @@ static const uint32_t RC_SHA256_K[64] RC_SHA_FLASH = {
     0xc67178f2,
 };
 
-typedef struct {
-    uint32_t h[8];
-    uint8_t block[64];
-    uint32_t len; /* bytes hashed so far */
-} rc_sha256;
-
 static uint32_t rc_sha_word(const uint8_t *p) {
     return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
-}
-
-static void rc_sha_put_word(uint8_t *p, uint32_t w) {
-    p[0] = (uint8_t)(w >> 24);
-    p[1] = (uint8_t)(w >> 16);
-    p[2] = (uint8_t)(w >> 8);
-    p[3] = (uint8_t)w;
 }
 
 /* 32-bit rotations as byte moves plus at most three 1-bit steps: avr-gcc turns a rotation
@@ -119,6 +124,15 @@ static void RC_SHA_OPT rc_sha256_block(rc_sha256 *s) {
     s->h[7] += h;
 }
 
+#endif /* RC_SHA256_ASM */
+
+static void rc_sha_put_word(uint8_t *p, uint32_t w) {
+    p[0] = (uint8_t)(w >> 24);
+    p[1] = (uint8_t)(w >> 16);
+    p[2] = (uint8_t)(w >> 8);
+    p[3] = (uint8_t)w;
+}
+
 static void rc_sha256_init(rc_sha256 *s) {
     /* assigned, not copied from a table: a table would be RAM on the AVR */
     s->h[0] = 0x6a09e667;
@@ -134,10 +148,18 @@ static void rc_sha256_init(rc_sha256 *s) {
 
 static void rc_sha256_update(rc_sha256 *s, const void *data, uint16_t n) {
     const uint8_t *p = (const uint8_t *)data;
-    for (uint16_t k = 0; k < n; ++k) {
-        s->block[s->len % 64u] = p[k];
-        s->len++;
-        if (s->len % 64u == 0) rc_sha256_block(s);
+    uint8_t at = (uint8_t)(s->len % 64u);
+    s->len += n;
+    while (n) {
+        const uint8_t take = (uint8_t)(n < 64u - at ? n : 64u - at);
+        memcpy(&s->block[at], p, take);
+        p += take;
+        n = (uint16_t)(n - take);
+        at = (uint8_t)(at + take);
+        if (at == 64u) {
+            rc_sha256_block(s);
+            at = 0;
+        }
     }
 }
 
