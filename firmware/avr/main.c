@@ -66,6 +66,7 @@
 #include "drivers/drv_escon_avr.h"
 #include "drivers/drv_mpu6050.h"
 #include "drivers/drv_nrf24.h"
+#include "drivers/drv_sign_store_avr.h"
 #ifdef RC_ENCODERS_PCINT
 #include "drivers/drv_quad_avr.h"
 #else
@@ -377,6 +378,32 @@ static __attribute__((noinline)) void core_boot(void) {
     }
 }
 
+/* ---- MAVLink signing from the EEPROM (drv_sign_store.h, SIGNING.md "Key provisioning") ------ */
+
+/* The store's state; avr/simavr_pty.c reads it by this symbol (key state, saves). */
+__attribute__((used)) sign_store rc_sign_store;
+
+/* With a valid key record: signing on (budget 1, low-rate telemetry signed: rc_link's defaults),
+ * its timestamp from the newest saved one plus the save interval; otherwise off. noinline: the
+ * key's copy lives in this frame only, wiped before it returns. */
+static __attribute__((noinline)) void signing_boot(void) {
+    uint8_t key[RC_LINK_KEY_LEN];
+    sign_store_avr_boot(&rc_sign_store, key, 0);
+    if (rc_sign_store.key_state == SIGN_KEY_OK) {
+        rc_link_signing_set(&radio, key, 1u, sign_store_start_timestamp(&rc_sign_store));
+    }
+    for (volatile uint8_t *p = key; p < key + sizeof key; ++p) *p = 0;
+}
+
+/* Every tick with signing on: the timestamp saved at every disarm and every 10 s, one EEPROM
+ * byte a tick (never waits for one). */
+static void signing_save(uint32_t t_us) {
+    if (sign_store_due(&rc_sign_store, t_us, core.mode == RC_MODE_ARMED)) {
+        sign_store_save(&rc_sign_store, rc_link_signing_timestamp(&radio, t_us), t_us);
+    }
+    sign_store_avr_step(&rc_sign_store);
+}
+
 /* ---- what the ticks cost ------------------------------------------------------------------- */
 
 #define LOOP_STATS_MODES 4u /* calibrating, disarmed, armed, failsafe (enum rc_mode) */
@@ -417,6 +444,7 @@ int main(void) {
     DDRB |= _BV(PB7); /* pin 13 LED: toggles every tick */
     core_boot();
     rc_link_init(&radio, ROVER_SYSTEM_ID, ROVER_COMPONENT_ID);
+    signing_boot();
     radio_init();
     twi_avr_init(&i2c);
     encoders_init();
@@ -449,6 +477,7 @@ int main(void) {
         rc_tick(&core, &in, &out);
         escon_avr_write(out.current_a, sensors_ok ? out.mode : (uint8_t)RC_MODE_DISARMED);
         radio_tx(t_us);
+        if (radio.signing.enabled) signing_save(t_us);
         radio_poll();
         PINB = _BV(PB7);
         loop_stats_add(mode, cycles_now(0) - start, tick_account_end(&book, tick_avr_counter()));

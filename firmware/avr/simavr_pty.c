@@ -1,6 +1,7 @@
 /* simavr_pty: the ATmega2560 firmware in simavr, its UART0 on a pty, paced to the wall clock.
  *
- *   build/host/simavr_pty [-m MCU] [-f HZ] [-s SPEED] [-p STATS_S] [-d DURATION_S] [-l LINK] ELF
+ *   build/host/simavr_pty [-m MCU] [-f HZ] [-s SPEED] [-p STATS_S] [-d DURATION_S] [-l LINK]
+ *                         [--eeprom-in FILE] [--eeprom-out FILE] ELF
  *
  * Loads ELF (build/avr/rover_core_uart0.elf: the flight build with its radio on UART0) into
  * libsimavr at -f HZ (16 MHz), opens a pty in raw mode and pumps bytes both ways between it and
@@ -26,18 +27,25 @@
  * keep up it never bursts to catch up (the firmware's failsafe timer would see the ground
  * station's commands bunched): the lag over 50 ms is dropped and counted as a slip.
  *
+ * EEPROM: --eeprom-in FILE loads a raw binary image (at most the MCU's EEPROM, 4096 B on the
+ * ATmega2560; the rest stays erased, 0xFF) before the run; --eeprom-out FILE writes the whole
+ * EEPROM there when the run ends (signal, duration, or the AVR stopping). Both may name the
+ * same file: a power cycle is two runs.
+ *
  * Output, on stdout, one line each (simavr's own chatter goes to stderr):
  *   SIMAVR_PTY {"pty": "/dev/pts/N", "link": LINK|null, "mcu": ..., "f_cpu_hz": ..., ...}
  *   TICKSTATS {...}   every STATS_S of AVR time (default 1) and at exit: the firmware's
  *                     rc_loop_stats read from its RAM (cycles per tick by mode, overruns, the
- *                     period in cycles), the pacing (AVR seconds, wall seconds, slips) and the
- *                     UART byte counts both ways
+ *                     period in cycles), the pacing (AVR seconds, wall seconds, slips), the
+ *                     UART byte counts both ways, and the signing store's state
+ *                     (rc_sign_store, drv_sign_store.h: key state, records saved)
  * Exits 0 on SIGTERM/SIGINT or after -d DURATION_S of AVR time, 1 when the AVR crashes or stops,
  * 2 on a bad argument or an ELF that does not load (one line on stderr).
  */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <fcntl.h>
+#include <getopt.h>
 #include <poll.h>
 #include <pty.h>
 #include <signal.h>
@@ -51,6 +59,7 @@
 #include <unistd.h>
 
 #include <avr_adc.h>
+#include <avr_eeprom.h>
 #include <avr_ioport.h>
 #include <avr_spi.h>
 #include <avr_twi.h>
@@ -126,6 +135,7 @@ static struct {
     int flow_on; /* the UART FIFO takes bytes (not XOFF) */
     uint64_t rx_bytes, tx_bytes, rx_dropped, tx_dropped;
     uint32_t stats_addr; /* index of rc_loop_stats in avr->data, 0 = not found */
+    uint32_t sign_addr;  /* index of rc_sign_store in avr->data, 0 = not found */
     mpu6050_part mpu[2];
     mpu6050_part *selected; /* the IMU addressed since the last START, or NULL */
     avr_irq_t *twi_in;
@@ -394,10 +404,34 @@ static void wait_pty(double timeout_s) {
 
 /* ---- the firmware's tick statistics --------------------------------------------------------- */
 
-static uint64_t ram_le(uint32_t at, int bytes) {
+static uint64_t ram_at(uint32_t base, uint32_t at, int bytes) {
     uint64_t v = 0;
-    for (int i = bytes - 1; i >= 0; --i) v = (v << 8) | h.avr->data[h.stats_addr + at + (uint32_t)i];
+    for (int i = bytes - 1; i >= 0; --i) v = (v << 8) | h.avr->data[base + at + (uint32_t)i];
     return v;
+}
+
+static uint64_t ram_le(uint32_t at, int bytes) { return ram_at(h.stats_addr, at, bytes); }
+
+/* rc_sign_store (drv_sign_store.h sign_store, version 1): byte offsets (avr-gcc packs) */
+enum { SS_VERSION = 0, SS_KEY = 1, SS_HAVE_TS = 2, SS_BOOT_SEQ = 3, SS_BOOT_TS = 4,
+       SS_SAVED_TS = 12, SS_SAVES = 20, SS_NEXT_SEQ = 22 };
+static const char *const KEY_STATES[3] = {"none", "ok", "bad"};
+
+static void print_sign_store(FILE *out) {
+    const uint32_t b = h.sign_addr;
+    if (!b || ram_at(b, SS_VERSION, 1) != 1u || ram_at(b, SS_KEY, 1) > 2u) {
+        fprintf(out, ", \"sign_store\": null");
+        return;
+    }
+    fprintf(out,
+            ", \"sign_store\": {\"key\": \"%s\", \"have_ts\": %d, \"boot_seq\": %llu, "
+            "\"boot_ts\": %llu, \"saved_ts\": %llu, \"saves\": %llu, \"next_seq\": %llu}",
+            KEY_STATES[ram_at(b, SS_KEY, 1)], (int)ram_at(b, SS_HAVE_TS, 1),
+            (unsigned long long)ram_at(b, SS_BOOT_SEQ, 1),
+            (unsigned long long)ram_at(b, SS_BOOT_TS, 8),
+            (unsigned long long)ram_at(b, SS_SAVED_TS, 8),
+            (unsigned long long)ram_at(b, SS_SAVES, 2),
+            (unsigned long long)ram_at(b, SS_NEXT_SEQ, 1));
 }
 
 static void print_stats(FILE *out, double sim_s, double wall_s, uint64_t slips, double slip_s,
@@ -439,14 +473,15 @@ static void print_stats(FILE *out, double sim_s, double wall_s, uint64_t slips, 
     } else {
         fprintf(out, ", \"by_mode\": null");
     }
+    print_sign_store(out);
     fprintf(out, ", \"reason\": \"%s\"}\n", reason);
     fflush(out);
 }
 
-static uint32_t find_stats(const elf_firmware_t *fw) {
+static uint32_t find_symbol(const elf_firmware_t *fw, const char *name) {
     for (uint32_t i = 0; i < fw->symbolcount; ++i) {
         const avr_symbol_t *s = fw->symbol[i];
-        if (strcmp(s->symbol, "rc_loop_stats") == 0 && s->addr >= SRAM_SYMBOL_BASE) {
+        if (strcmp(s->symbol, name) == 0 && s->addr >= SRAM_SYMBOL_BASE) {
             return s->addr - SRAM_SYMBOL_BASE;
         }
     }
@@ -458,7 +493,8 @@ static uint32_t find_stats(const elf_firmware_t *fw) {
 static int usage(const char *why) {
     fprintf(stderr,
             "simavr_pty: %s - usage: simavr_pty [-m MCU] [-f HZ] [-s SPEED (0 = flat out)] "
-            "[-p STATS_S] [-d DURATION_S] [-l LINK] FIRMWARE.elf\n",
+            "[-p STATS_S] [-d DURATION_S] [-l LINK] [--eeprom-in FILE] [--eeprom-out FILE] "
+            "FIRMWARE.elf\n",
             why);
     return 2;
 }
@@ -470,15 +506,71 @@ static int parse_double(const char *s, double *v) {
     return errno == 0 && end != s && *end == '\0';
 }
 
+/* ---- the EEPROM image ----------------------------------------------------------------------- */
+
+static int eeprom_load(const char *path) {
+    const uint32_t size = (uint32_t)h.avr->e2end + 1u;
+    static uint8_t img[65536];
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "simavr_pty: cannot read the EEPROM image %s (%s) - give a raw binary "
+                        "file (spherebench keygen --eeprom makes one as Intel HEX)\n",
+                path, strerror(errno));
+        return -1;
+    }
+    const size_t n = fread(img, 1, sizeof img, f);
+    fclose(f);
+    if (n == 0u || n > size) {
+        fprintf(stderr, "simavr_pty: the EEPROM image %s is %zu bytes, the %s has %u - give 1 to "
+                        "%u raw bytes\n",
+                path, n, h.avr->mmcu, size, size);
+        return -1;
+    }
+    avr_eeprom_desc_t d = {.ee = img, .offset = 0, .size = (uint32_t)n};
+    avr_ioctl(h.avr, AVR_IOCTL_EEPROM_SET, &d); /* returns -1 on success in simavr 1.6 */
+    return 0;
+}
+
+/* The whole EEPROM into path (through path.new and a rename: never half a file). */
+static int eeprom_dump(const char *path) {
+    static uint8_t img[65536];
+    const uint32_t size = (uint32_t)h.avr->e2end + 1u;
+    avr_eeprom_desc_t d = {.ee = img, .offset = 0, .size = size};
+    avr_ioctl(h.avr, AVR_IOCTL_EEPROM_GET, &d);
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s.new", path);
+    FILE *f = fopen(tmp, "wb");
+    if (!f || fwrite(img, 1, size, f) != size || fclose(f) != 0) {
+        fprintf(stderr, "simavr_pty: cannot write the EEPROM image %s (%s)\n", path,
+                strerror(errno));
+        return -1;
+    }
+    if (rename(tmp, path) != 0) {
+        fprintf(stderr, "simavr_pty: cannot write the EEPROM image %s (%s)\n", path,
+                strerror(errno));
+        return -1;
+    }
+    return 0;
+}
+
 int main(int argc, char **argv) {
     const char *mcu = "atmega2560";
     const char *link = NULL;
+    const char *eeprom_in = NULL, *eeprom_out = NULL;
+    enum { OPT_EEPROM_IN = 1000, OPT_EEPROM_OUT };
+    static const struct option longopts[] = {
+        {"eeprom-in", required_argument, NULL, OPT_EEPROM_IN},
+        {"eeprom-out", required_argument, NULL, OPT_EEPROM_OUT},
+        {NULL, 0, NULL, 0},
+    };
     double freq = 16e6, speed = 1.0, stats_period = 1.0, duration = 0.0;
     int opt;
     opterr = 0; /* our one line, not getopt's */
-    while ((opt = getopt(argc, argv, "m:f:s:p:d:l:")) != -1) {
+    while ((opt = getopt_long(argc, argv, "m:f:s:p:d:l:", longopts, NULL)) != -1) {
         double v = 0.0;
         switch (opt) {
+        case OPT_EEPROM_IN: eeprom_in = optarg; break;
+        case OPT_EEPROM_OUT: eeprom_out = optarg; break;
         case 'm': mcu = optarg; break;
         case 'l': link = optarg; break;
         case 'f':
@@ -497,8 +589,10 @@ int main(int argc, char **argv) {
             if (!parse_double(optarg, &v) || v < 0.0) return usage("bad -d (s, >= 0)");
             duration = v;
             break;
-        default: return usage(strchr("mfspdl", optopt) ? "an option without its value"
-                                                         : "unknown option");
+        default:
+            return usage((optopt && strchr("mfspdl", optopt)) || optopt >= OPT_EEPROM_IN
+                             ? "an option without its value"
+                             : "unknown option");
         }
     }
     if (optind != argc - 1) return usage("one firmware ELF expected");
@@ -537,7 +631,9 @@ int main(int argc, char **argv) {
     fw.vcc = fw.avcc = fw.aref = 5000; /* mV: the Mega's 5 V rail, AVcc the ADC's reference */
     avr_load_firmware(h.avr, &fw);
     h.avr->frequency = (uint32_t)freq;
-    h.stats_addr = find_stats(&fw);
+    h.stats_addr = find_symbol(&fw, "rc_loop_stats");
+    h.sign_addr = find_symbol(&fw, "rc_sign_store");
+    if (eeprom_in && eeprom_load(eeprom_in) != 0) return 2;
     board_attach();
 
     uint32_t flags = 0;
@@ -635,5 +731,6 @@ int main(int argc, char **argv) {
     write_pty();
     print_stats(out, (double)(h.avr->cycle - c0) / freq, wall_now() - t0, slips, slip_s, reason);
     if (link) unlink(link);
+    if (eeprom_out && eeprom_dump(eeprom_out) != 0) return 2;
     return rc;
 }
