@@ -14,14 +14,9 @@ from protocol.codec import MavCodec, split_frames
 from protocol.nrf24 import GilbertElliott, LinkConfig, Nrf24Link
 from sim.firmware import default_params
 from sim.scenario import load_scenario
-from spherebench.bench_soak import (
-    BOOT_S,
-    FrameLedger,
-    memory_growth_pct,
-    run_soak,
-    stop_after_cut,
-)
+from spherebench.bench_soak import BOOT_S, run_soak
 from spherebench.cli import main
+from spherebench.soak_figures import FrameLedger, memory_growth_pct, stop_after_cut
 
 MINUTES = 1.5
 

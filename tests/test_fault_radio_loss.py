@@ -12,7 +12,7 @@ import pytest
 from sim.firmware import default_params
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
-from spherebench.bench_soak import StopFigures, stop_after_cut, stop_bounds
+from spherebench.soak_figures import StopFigures, stop_after_cut, stop_bounds
 
 FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
 
