@@ -176,11 +176,11 @@ include hil/hil.mk
 
 # What MAVLink signing costs on the ATmega2560 (SIGNING.md): avr/signing_bench.c in simavr,
 # 3-8 min, not part of `make test`.
-build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h avr/rc_sha256_avr.S \
+build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h $(AVR_SHA_OBJ) \
 		tests/signing_vectors.h
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -Itests -Wno-error $(AVR_LDFLAGS) avr/signing_bench.c avr/mavlink_avr.c \
-		$(SRC) avr/rc_sha256_avr.S -o $@ -lm
+		$(SRC) $(AVR_SHA_OBJ) -o $@ -lm
 
 avr-signing-bench: build/avr/signing_bench.elf
 	simavr -m $(AVR_MCU) -f $(AVR_F_CPU) $<
