@@ -3,7 +3,7 @@
 
     make -C firmware avr-sim-cost
     python3 -m uv run --frozen python firmware/avr/run_sim.py [--seconds 10] [--speed 1]
-        [--json-out firmware/build/avr/sim_cost.json]
+        [--signing off|on|both] [--json-out firmware/build/avr/sim_cost.json]
 
 Runs build/avr/rover_core_uart0.elf (the flight build, radio on UART0) in build/host/simavr_pty
 at 16 MHz, paced to the wall clock, and flies it the way a ground station does, through the
@@ -14,6 +14,11 @@ itself counted in rc_loop_stats (avr/main.c): Timer1 cycles per tick from the en
 to the end of the tick's work, interrupts included, by mode, against the 160 000-cycle period,
 and the ticks that overran. Prints a table, then one JSON line; exits 1 when the rover never
 armed or the stats are missing, 2 when the build is missing.
+
+--signing: "off" runs with an erased EEPROM (signing off, as before provisioning); "on" with a
+fresh key in the simulated EEPROM (spherebench.keygen.eeprom_image, loaded by simavr_pty
+--eeprom-in) and the ground station signing its uplink with it; "both" (the default) runs one
+after the other and reports the two side by side.
 
 The helpers (SimavrPty, parse_line, tick_cost) are what tests/test_avr_sim_uart0.py uses too.
 """
@@ -108,12 +113,20 @@ class SimavrPty:
         speed: float = 1.0,
         stats_period_s: float = 1.0,
         link: Path | None = None,
+        eeprom_in: Path | None = None,
+        eeprom_out: Path | None = None,
     ) -> None:
         """``speed``: x real time (0 = as fast as it goes); ``stats_period_s``: AVR seconds
-        between TICKSTATS lines; ``link``: a symlink to the pty, as udev's by-id names."""
+        between TICKSTATS lines; ``link``: a symlink to the pty, as udev's by-id names;
+        ``eeprom_in``: a raw EEPROM image loaded before the run (none: erased);
+        ``eeprom_out``: where the whole EEPROM is written when the run ends."""
         self.cmd = [str(harness), "-s", f"{speed:g}", "-p", f"{stats_period_s:g}"]
         if link is not None:
             self.cmd += ["-l", str(link)]
+        if eeprom_in is not None:
+            self.cmd += ["--eeprom-in", str(eeprom_in)]
+        if eeprom_out is not None:
+            self.cmd += ["--eeprom-out", str(eeprom_out)]
         self.cmd.append(str(elf))
         self.info: dict[str, Any] = {}
         self.stats: list[dict[str, Any]] = []
@@ -205,9 +218,11 @@ class SimavrPty:
         self._finish()
 
 
-def fly(port: str, seconds: float, sim: SimavrPty) -> dict[str, Any]:
+def fly(port: str, seconds: float, sim: SimavrPty, key: bytes | None = None) -> dict[str, Any]:
     """The scripted ground station on serial-raw:``port`` until the AVR has run ``seconds``:
-    what it sent and saw."""
+    what it sent and saw. With ``key`` it signs its uplink (timestamp from the wall clock, run
+    on with the monotonic one) and takes only rover frames signed with it (the high-rate
+    streams unsigned, as GcsSession)."""
     import math
 
     sys.path.insert(0, str(REPO))
@@ -215,14 +230,22 @@ def fly(port: str, seconds: float, sim: SimavrPty) -> dict[str, Any]:
     from protocol.codec import (
         GCS_COMPONENT_ID,
         GCS_SYSTEM_ID,
+        ROVER_UNSIGNED_OK,
         MavCodec,
         dialect,
         manual_control_from,
     )
+    from protocol.signing import SigningClock, timestamp_at
 
     ep = make_endpoint(f"serial-raw:{port}", EndpointContext("avr-sim"))
     ep.open()
     tx, rx = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID), MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+    clock: SigningClock | None = None
+    if key is not None:
+        tx.enable_signing(key, timestamp=timestamp_at(time.time()))
+        rx.enable_signing(key, allow_unsigned=ROVER_UNSIGNED_OK)
+        assert tx.signing is not None
+        clock = SigningClock(tx.signing)
     seen: dict[str, int] = {}
     armed_at: float | None = None
     t0 = time.monotonic()
@@ -255,6 +278,8 @@ def fly(port: str, seconds: float, sim: SimavrPty) -> dict[str, Any]:
                 lateral = 0.2 * math.sin(0.8 * t_arm) if t_arm > 2.0 else 0.0
                 out.append(manual_control_from(speed, lateral, LATERAL_MAX_RAD, True))
             if out:
+                if clock is not None:
+                    clock.tick(time.monotonic())
                 ep.send(b"".join(tx.encode(m) for m in out))
             for m in rx.feed(ep.poll()):
                 seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
@@ -269,13 +294,94 @@ def fly(port: str, seconds: float, sim: SimavrPty) -> dict[str, Any]:
     finally:
         status = ep.status()
         ep.close()
-    return {"armed_after_s": armed_at, "received": seen, "endpoint": status}
+    return {
+        "armed_after_s": armed_at,
+        "received": seen,
+        "signature_rejected": rx.signature_rejects,
+        "endpoint": status,
+    }
+
+
+def signing_eeprom(path: Path) -> bytes:
+    """A fresh random key, and its provisioned EEPROM image (spherebench keygen's, raw binary,
+    timestamp from the wall clock now) written to ``path``; returns the key."""
+    import os
+
+    sys.path.insert(0, str(REPO))
+    from protocol.signing import timestamp_at
+    from spherebench.keygen import eeprom_image
+
+    key = os.urandom(32)
+    path.write_bytes(eeprom_image(key, timestamp_at(time.time())))
+    return key
+
+
+def measure(seconds: float, speed: float, signing: bool) -> dict[str, Any]:
+    """One run: the flight image in simavr flown for ``seconds`` of AVR time, signing off
+    (erased EEPROM) or on (a key in EEPROM, signed uplink); tick cost and what was seen.
+    Raises ValueError when the simulator printed no tick statistics."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="run_sim_") as tmp:
+        key = signing_eeprom(Path(tmp) / "eeprom.bin") if signing else None
+        sim = SimavrPty(
+            ELF,
+            speed=speed,
+            stats_period_s=0.5,
+            eeprom_in=Path(tmp) / "eeprom.bin" if signing else None,
+        )
+        with sim:
+            flown = fly(sim.pty, seconds, sim, key)
+            final = sim.stop()
+    if final is None:
+        raise ValueError("the simulator printed no statistics")
+    cost = tick_cost(final)
+    ok = flown["armed_after_s"] is not None and "armed" in cost["by_mode"]
+    return {
+        "ok": ok,
+        "signing": signing,
+        **cost,
+        "sign_store": final.get("sign_store"),
+        "ground_station": flown,
+    }
+
+
+def print_run(name: str, cost: dict[str, Any]) -> None:
+    """One run's table."""
+    period = cost["period_cycles"]
+    print(
+        f"{name}: flight firmware (radio on UART0) in simavr at 16 MHz: {cost['sim_s']:.2f} s of "
+        f"AVR time in {cost['wall_s']:.2f} s wall (x{cost['realtime_factor']:.3f}, "
+        f"{cost['slips']} slips)"
+    )
+    print(f"  cycles per tick (Timer1, interrupts included) against the {period}-cycle period")
+    for mode, s in [
+        ("all", cost["all"]),
+        *[(m, cost["by_mode"][m]) for m in MODES if m in cost["by_mode"]],
+    ]:
+        c, p = s["cycles"], s["pct_of_period"]
+        print(
+            f"  {mode:<12} n={s['n']:5d}  min {c['min']:6d}  mean {c['mean']:8.0f}  max "
+            f"{c['max']:6d} cyc   {p['min']:5.1f} {p['mean']:5.1f} {p['max']:5.1f} % of period"
+        )
+    print(f"  overruns {cost['overruns']}; UART0 {cost['uart']}; sign_store {cost['sign_store']}")
+    gs = cost["ground_station"]
+    print(
+        f"  ground station: armed after {gs['armed_after_s']} s wall; received {gs['received']}; "
+        f"signature rejected {gs['signature_rejected']}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="AVR seconds to run (10)")
     ap.add_argument("--speed", type=float, default=1.0, help="x real time, 0 = flat out (1)")
+    ap.add_argument(
+        "--signing",
+        choices=("off", "on", "both"),
+        default="both",
+        help="signing off (erased EEPROM), on (key in EEPROM, signed uplink) or both (both)",
+    )
     ap.add_argument("--json-out", type=Path, default=None)
     args = ap.parse_args(argv)
     for path, what in ((HARNESS, "the simavr harness"), (ELF, "the UART0 flight build")):
@@ -283,40 +389,25 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run_sim: {path} missing ({what}) - build it: make -C firmware avr-sim",
                   file=sys.stderr)  # fmt: skip
             return 2
-    sim = SimavrPty(ELF, speed=args.speed, stats_period_s=0.5)
-    with sim:
-        flown = fly(sim.pty, args.seconds, sim)
-        final = sim.stop()
-    if final is None:
-        print("run_sim: the simulator printed no statistics", file=sys.stderr)
-        return 1
-    try:
-        cost = tick_cost(final)
-    except ValueError as exc:
-        print(f"run_sim: {exc}", file=sys.stderr)
-        return 1
-    period = cost["period_cycles"]
-    print(
-        f"flight firmware (radio on UART0) in simavr at 16 MHz: {cost['sim_s']:.2f} s of AVR time "
-        f"in {cost['wall_s']:.2f} s wall (x{cost['realtime_factor']:.3f}, {cost['slips']} slips)"
-    )
-    print(f"  cycles per tick (Timer1, interrupts included) against the {period}-cycle period")
-    for name, s in [
-        ("all", cost["all"]),
-        *[(m, cost["by_mode"][m]) for m in MODES if m in cost["by_mode"]],
-    ]:
-        c, p = s["cycles"], s["pct_of_period"]
-        print(
-            f"  {name:<12} n={s['n']:5d}  min {c['min']:6d}  mean {c['mean']:8.0f}  max "
-            f"{c['max']:6d} cyc   {p['min']:5.1f} {p['mean']:5.1f} {p['max']:5.1f} % of period"
-        )
-    print(f"  overruns {cost['overruns']}; UART0 {cost['uart']}")
-    print(
-        f"  ground station: armed after {flown['armed_after_s']} s wall; "
-        f"received {flown['received']}"
-    )
-    ok = flown["armed_after_s"] is not None and "armed" in cost["by_mode"]
-    result = {"ok": ok, **cost, "ground_station": flown}
+    runs: dict[str, dict[str, Any]] = {}
+    for name in ("off", "on") if args.signing == "both" else (args.signing,):
+        try:
+            runs[name] = measure(args.seconds, args.speed, name == "on")
+        except ValueError as exc:
+            print(f"run_sim: {exc}", file=sys.stderr)
+            return 1
+        print_run(f"signing {name}", runs[name])
+    if len(runs) == 2:
+        print("  armed tick, signing off -> on:")
+        for k in ("mean", "max"):
+            off, on = (runs[n]["by_mode"].get("armed", {}) for n in ("off", "on"))
+            if off and on:
+                print(
+                    f"    {k:<4} {off['cycles'][k]:9.0f} -> {on['cycles'][k]:9.0f} cycles, "
+                    f"{off['pct_of_period'][k]:5.1f} -> {on['pct_of_period'][k]:5.1f} % of period"
+                )
+    ok = all(r["ok"] for r in runs.values())
+    result = {"ok": ok, "runs": runs}
     print(json.dumps(result))
     if args.json_out is not None:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)
