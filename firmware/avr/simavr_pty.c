@@ -508,9 +508,12 @@ static int parse_double(const char *s, double *v) {
 
 /* ---- the EEPROM image ----------------------------------------------------------------------- */
 
-static int eeprom_load(const char *path) {
+static uint8_t eeprom_img[65536];
+
+/* Read and check the image (before the firmware loads: no simavr chatter before our line). */
+static long eeprom_read(const char *path) {
     const uint32_t size = (uint32_t)h.avr->e2end + 1u;
-    static uint8_t img[65536];
+    uint8_t *img = eeprom_img;
     FILE *f = fopen(path, "rb");
     if (!f) {
         fprintf(stderr, "simavr_pty: cannot read the EEPROM image %s (%s) - give a raw binary "
@@ -518,7 +521,7 @@ static int eeprom_load(const char *path) {
                 path, strerror(errno));
         return -1;
     }
-    const size_t n = fread(img, 1, sizeof img, f);
+    const size_t n = fread(img, 1, sizeof eeprom_img, f);
     fclose(f);
     if (n == 0u || n > size) {
         fprintf(stderr, "simavr_pty: the EEPROM image %s is %zu bytes, the %s has %u - give 1 to "
@@ -526,9 +529,12 @@ static int eeprom_load(const char *path) {
                 path, n, h.avr->mmcu, size, size);
         return -1;
     }
-    avr_eeprom_desc_t d = {.ee = img, .offset = 0, .size = (uint32_t)n};
+    return (long)n;
+}
+
+static void eeprom_set(long n) {
+    avr_eeprom_desc_t d = {.ee = eeprom_img, .offset = 0, .size = (uint32_t)n};
     avr_ioctl(h.avr, AVR_IOCTL_EEPROM_SET, &d); /* returns -1 on success in simavr 1.6 */
-    return 0;
 }
 
 /* The whole EEPROM into path (through path.new and a rename: never half a file). */
@@ -615,11 +621,6 @@ int main(int argc, char **argv) {
     signal(SIGINT, on_signal);
     signal(SIGPIPE, SIG_IGN);
 
-    static elf_firmware_t fw;
-    if (elf_read_firmware(elf, &fw) != 0) {
-        fprintf(stderr, "simavr_pty: %s is not an AVR ELF simavr can load - rebuild it\n", elf);
-        return 2;
-    }
     h.avr = avr_make_mcu_by_name(mcu);
     if (!h.avr) {
         fprintf(stderr, "simavr_pty: simavr knows no MCU %s - use -m atmega2560\n", mcu);
@@ -627,13 +628,21 @@ int main(int argc, char **argv) {
     }
     avr_init(h.avr);
     h.avr->log = LOG_ERROR;
+    /* the image is checked before the ELF is read (simavr's "Loaded" chatter) */
+    const long eeprom_n = eeprom_in ? eeprom_read(eeprom_in) : 0;
+    if (eeprom_n < 0) return 2;
+    static elf_firmware_t fw;
+    if (elf_read_firmware(elf, &fw) != 0) {
+        fprintf(stderr, "simavr_pty: %s is not an AVR ELF simavr can load - rebuild it\n", elf);
+        return 2;
+    }
     fw.frequency = (uint32_t)freq;
     fw.vcc = fw.avcc = fw.aref = 5000; /* mV: the Mega's 5 V rail, AVcc the ADC's reference */
     avr_load_firmware(h.avr, &fw);
     h.avr->frequency = (uint32_t)freq;
     h.stats_addr = find_symbol(&fw, "rc_loop_stats");
     h.sign_addr = find_symbol(&fw, "rc_sign_store");
-    if (eeprom_in && eeprom_load(eeprom_in) != 0) return 2;
+    if (eeprom_n > 0) eeprom_set(eeprom_n);
     board_attach();
 
     uint32_t flags = 0;
