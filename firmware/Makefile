@@ -22,7 +22,7 @@ SRC := src/rc_core.c src/rc_estimator.c src/rc_control.c src/rc_link.c src/rc_li
 DRV_SRC := $(filter-out %_avr.c,$(wildcard avr/drivers/*.c))
 DRV_HDR := $(wildcard avr/drivers/*.h)
 HDR := include/rover_core.h include/rover_link.h src/rc_internal.h src/rc_link_internal.h \
-	src/rc_link_sha256.h $(MAVLINK_INC)/spherebench/mavlink.h
+	src/rc_link_sha256.h src/rc_link_framer.h $(MAVLINK_INC)/spherebench/mavlink.h
 TESTS := $(wildcard tests/test_*.c)
 TEST_HDR := $(wildcard tests/*.h)
 
@@ -175,7 +175,7 @@ clean:
 include hil/hil.mk
 
 # What MAVLink signing costs on the ATmega2560 (SIGNING.md): avr/signing_bench.c in simavr,
-# 3-8 min, not part of `make test`.
+# about a minute, not part of `make test`.
 build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h $(AVR_SHA_OBJ) \
 		tests/signing_vectors.h
 	@mkdir -p $(dir $@)

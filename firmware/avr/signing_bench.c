@@ -1,9 +1,10 @@
 /* The cost of MAVLink signing on the ATmega2560 (SIGNING.md, issue 7), run in simavr:
  * cycles of rc_link's signature check, and of whole armed ticks (rc_link_rx + rc_tick +
  * rc_link_tx) with signing off / on / on with sign_all / on under a flood. `make -C firmware
- * avr-signing-bench` builds and runs it (3-8 min); results on UART0. */
+ * avr-signing-bench` builds and runs it (about a minute); results on UART0. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/sleep.h>
 #include <stdio.h>
 #include <string.h>
 #include "rc_link_internal.h"
@@ -29,6 +30,7 @@ static rc_outputs out;
 static uint8_t buf[192];
 static uint8_t up[11 * 40];
 static uint32_t t_us;
+static uint16_t bytes_max; /* the most bytes one tick of the last run was fed */
 
 /* A MANUAL_CONTROL from the ground station, signed with the key (rc_link's own signer). */
 static uint16_t our_manual(uint8_t *dst) {
@@ -52,7 +54,13 @@ static uint32_t tick(const uint8_t *data, uint16_t n) {
     return c;
 }
 
-/* scenario: 0 signing off, 1 on, 2 on + sign_all, 3 on + flood of 10 foreign frames/tick */
+/* The most the NRF24 can bring the rover in one 10 ms tick: 32-byte ACK payloads, one per
+ * transaction of an empty PTX packet and its ACK at 250 kbps (protocol/nrf24.py LinkConfig:
+ * 171 B; with the rover's own 32-byte packets it is 111 B; UART at 115200 baud, 115 B). */
+#define RADIO_MAX_BYTES_PER_TICK 171u
+
+/* scenario: 0 signing off, 1 on, 2 on + sign_all, 3 on + flood of 10 foreign frames/tick (440 B:
+ * beyond any radio, the parser's cost), 4 on + foreign frames filling what the radio can carry */
 static void run(int scenario, uint32_t *mean, uint32_t *max, uint8_t *mode_end) {
     rc_init(&core, &p);
     rc_link_init(&link, 1, 1);
@@ -75,12 +83,19 @@ static void run(int scenario, uint32_t *mean, uint32_t *max, uint8_t *mode_end) 
     n = mavlink_msg_to_send_buffer(up, &m);
     (void)tick(up, n);
     uint32_t sum = 0, mx = 0;
+    bytes_max = 0;
     for (int k = 0; k < 200; ++k) { /* 2 s armed */
         n = 0;
         if (scenario == 3) {
             for (int f = 0; f < 10; ++f) { memcpy(up + n, SV_MANUAL_OTHER_KEY, sizeof SV_MANUAL_OTHER_KEY); n += sizeof SV_MANUAL_OTHER_KEY; }
         }
-        if (scenario == 3 || k % 4 == 0) n += our_manual(up + n);
+        if (scenario == 4) { /* ours every tick last, the stranger's before it, within the radio's bytes */
+            uint8_t ours[64];
+            const uint16_t m_ours = our_manual(ours);
+            while (n + sizeof SV_MANUAL_OTHER_KEY + m_ours <= RADIO_MAX_BYTES_PER_TICK) { memcpy(up + n, SV_MANUAL_OTHER_KEY, sizeof SV_MANUAL_OTHER_KEY); n += sizeof SV_MANUAL_OTHER_KEY; }
+            memcpy(up + n, ours, m_ours); n += m_ours;
+        }
+        if (scenario == 3 || (scenario != 4 && k % 4 == 0)) n += our_manual(up + n);
         if (!scenario) { /* unsigned uplink: strip the signature by re-packing unsigned */
             n = 0;
             if (k % 4 == 0) {
@@ -90,6 +105,7 @@ static void run(int scenario, uint32_t *mean, uint32_t *max, uint8_t *mode_end) 
                 n = mavlink_msg_to_send_buffer(up, &m);
             }
         }
+        if (n > bytes_max) bytes_max = n;
         const uint32_t cy = tick(up, n);
         sum += cy;
         if (cy > mx) mx = cy;
@@ -124,13 +140,17 @@ int main(void) {
     char line[200];
     snprintf(line, sizeof line, "CHECK ok=%d:%lu bad=%d:%lu skipped=%d:%lu\n", r0, (unsigned long)c_ok, r1, (unsigned long)c_bad, r2, (unsigned long)c_skip);
     puts_(line);
-    static const char *const NAME[4] = {"off", "on", "on+sign_all", "on+flood10"};
-    for (int s = 0; s < 4; ++s) {
+    static const char *const NAME[5] = {"off", "on", "on+sign_all", "on+flood10", "on+flood_radio"};
+    for (int s = 0; s < 5; ++s) {
         uint32_t mean, mx; uint8_t mode;
         run(s, &mean, &mx, &mode);
-        snprintf(line, sizeof line, "TICK %s mean=%lu max=%lu mode_end=%u skipped=%lu\n", NAME[s], (unsigned long)mean, (unsigned long)mx, mode, (unsigned long)rc_link_counter(&link, RC_LINK_SIGN_SKIPPED));
+        snprintf(line, sizeof line, "TICK %s mean=%lu max=%lu mode_end=%u skipped=%lu bytes=%u\n", NAME[s], (unsigned long)mean, (unsigned long)mx, mode, (unsigned long)rc_link_counter(&link, RC_LINK_SIGN_SKIPPED), bytes_max);
         puts_(line);
     }
-    cli();
-    for (;;) {}
+    while (!(UCSR0A & _BV(TXC0))) {}
+    cli(); /* sleeping with interrupts off ends simavr */
+    set_sleep_mode(SLEEP_MODE_PWR_DOWN);
+    sleep_enable();
+    sleep_cpu();
+    return 0;
 }

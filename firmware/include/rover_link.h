@@ -97,9 +97,18 @@ typedef struct {
     rc_link_held_frame held;
 } rc_link_signing;
 
+/* The receive framer's state (src/rc_link_framer.h). */
 typedef struct {
-    mavlink_message_t rx_msg;   /* frame being parsed */
-    mavlink_status_t rx_status; /* parser state */
+    uint8_t state; /* where in the frame the next byte goes */
+    uint8_t idx;   /* payload or signature bytes so far */
+    uint8_t v1;    /* a MAVLink v1 frame */
+    uint8_t bad;   /* its CRC failed (known after the CRC's first byte) */
+    uint16_t crc;  /* CRC-16/MCRF4XX so far */
+} rc_link_framer;
+
+typedef struct {
+    mavlink_message_t rx_msg; /* frame being parsed, and handed on from here when complete */
+    rc_link_framer rx;        /* parser state */
     mavlink_status_t tx_status; /* outgoing sequence numbers */
     uint8_t system_id;          /* this rover's MAVLink system id */
     uint8_t component_id;

@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "rc_internal.h"
+#include "rc_link_framer.h"
 #include "rc_link_sha256.h"
 #include "rover_link.h"
 
@@ -364,11 +365,10 @@ static void take_frame(rc_link *link, rc_ctx *core, const mavlink_message_t *m,
 }
 
 void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, uint32_t now_us) {
-    mavlink_message_t frame;
-    mavlink_status_t frame_status;
     rc_link_held_frame *h = &link->signing.held;
     if (h->used && link->signing.check_tick_us != now_us) {
         /* last tick's held frame goes first: it came before anything in this call */
+        mavlink_message_t frame;
         memset(&frame, 0, sizeof frame);
         memcpy(&frame.magic, h->header, MAVLINK_NUM_HEADER_BYTES);
         memcpy(_MAV_PAYLOAD_NON_CONST(&frame), h->payload, frame.len);
@@ -378,12 +378,11 @@ void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, ui
         take_frame(link, core, &frame, now_us);
     }
     for (uint16_t k = 0; k < n; ++k) {
-        const uint8_t r = mavlink_frame_char_buffer(&link->rx_msg, &link->rx_status, data[k],
-                                                    &frame, &frame_status);
+        const uint8_t r = rc_frame_byte(&link->rx, &link->rx_msg, data[k]);
         if (r == MAVLINK_FRAMING_OK) {
             link->frames_ok++;
-            take_frame(link, core, &frame, now_us);
-        } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
+            take_frame(link, core, &link->rx_msg, now_us);
+        } else if (r == MAVLINK_FRAMING_BAD_CRC) {
             link->frames_bad++;
         }
     }
