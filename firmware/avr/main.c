@@ -31,6 +31,11 @@
  * rover on a USB cable is a MAVLink serial link (the bridge's serial-raw:PORT endpoint), and
  * simavr's UART0 can be exposed as a pty (avr/simavr_pty.c).
  *
+ * MAVLink signing (SIGNING.md): at boot the key record and the newest timestamp record from the
+ * EEPROM (drivers/drv_sign_store*.c): with a good key, signing on from that timestamp plus the
+ * save interval, else off; with signing on, the timestamp is saved at every disarm and every
+ * 10 s, one EEPROM byte a tick.
+ *
  * Both flight builds count what every tick costs in rc_loop_stats (Timer1 cycles from the tick's
  * start to the end of its work, by the core's mode at the start of the tick, and the ticks that
  * ran past their period): a debugger or simavr_pty reads it from RAM, the firmware never sends
