@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -41,12 +42,22 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _die_with_us(args: list[str]) -> list[str]:
+    """``args`` behind util-linux ``setpriv --pdeathsig TERM`` where there is one: the kernel
+    then stops the web server when this process dies, even by SIGKILL (the thread that starts
+    it must live as long as the view: the main thread in ``spherebench gcs``). Without setpriv
+    (not Linux) the server is stopped by ``close`` only."""
+    setpriv = shutil.which("setpriv")
+    return [setpriv, "--pdeathsig", "TERM", "--", *args] if setpriv else args
+
+
 class ViewerProcess:
     """The ``rerun`` CLI as a child: the native viewer (spawn) or the web-viewer server (web).
 
     Both host the gRPC proxy our stream connects to, bound to 127.0.0.1. The native viewer is
     detached and outlives us (the operator closes its window); the web server is stopped on
-    ``close`` since it would otherwise keep two ports open.
+    ``close``, or by the kernel when this process dies (``_die_with_us``), since it would
+    otherwise keep two ports open.
     """
 
     def __init__(
@@ -79,7 +90,7 @@ class ViewerProcess:
             prefix=f"spherebench-rerun-{kind}-", suffix=".log", delete=False
         )
         self.proc = subprocess.Popen(
-            args,
+            _die_with_us(args) if kind == "web" else args,
             env=env,
             stdin=subprocess.DEVNULL,
             stdout=self.log,
