@@ -46,6 +46,11 @@ extern "C" {
 /* Payload bytes a frame held over to the next tick may carry (COMMAND_LONG's 33, the longest
  * command we take); a longer frame over the budget is skipped. */
 #define RC_LINK_HOLD_PAYLOAD 33
+/* The longest payload of a frame the rover signs (BATTERY_STATUS, 54 B): deferred hashing
+ * keeps one such frame, packed, until its signature is made (rc_link_signing_step). */
+#define RC_LINK_TX_PEND_PAYLOAD 54
+#define RC_LINK_TX_PEND_LEN (MAVLINK_NUM_NON_PAYLOAD_BYTES + RC_LINK_TX_PEND_PAYLOAD + \
+                             MAVLINK_SIGNATURE_BLOCK_LEN)
 /* A new stream is taken if its timestamp is at most this far behind ours (the MAVLink
  * spec's one minute), in 10 us units. */
 #define RC_LINK_SIGN_NEW_STREAM_LIMIT 6000000u
@@ -95,6 +100,14 @@ typedef struct {
     uint32_t check_tick_us;     /* now_us of the tick the checks were counted in */
     rc_link_sign_stream stream[RC_LINK_SIGN_STREAMS];
     rc_link_held_frame held;
+    /* deferred hashing (rc_link_signing_defer): the job in progress and its SHA-256 state */
+    uint8_t defer;              /* 1: no hashing in rc_link_rx/rc_link_tx, rc_link_signing_step */
+    uint8_t job;                /* 0 none, 1 checking `held`, 2 signing `tx_pend` */
+    uint8_t job_blocks;         /* SHA-256 blocks of the job done */
+    uint8_t last_job;           /* the job done last: the other goes first when both wait */
+    uint32_t job_state[8];      /* the SHA-256 chaining words after job_blocks blocks */
+    uint8_t tx_pend_len;        /* 0: none; else the packed frame waiting for its signature */
+    uint8_t tx_pend[RC_LINK_TX_PEND_LEN];
 } rc_link_signing;
 
 /* The receive framer's state (src/rc_link_framer.h). */
@@ -176,6 +189,23 @@ void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign
  * signed wait. For a platform that is short of time in this tick (avr/main.c: a SHA-256
  * signature or check is ~3 ms of the Mega's 10 ms). No effect without a budget. */
 void rc_link_signing_spend_tick(rc_link *link, uint32_t now_us);
+
+/* Deferred hashing, for a loop whose tick cannot hold a whole SHA-256 (avr/main.c: a check or
+ * a signature is two ~1.5 ms blocks, the armed tick ~7 ms of the Mega's 10 ms). With on = 1,
+ * rc_link_rx and rc_link_tx hash nothing: a signed frame received is held (one, ranked as over
+ * a budget; the others skipped and counted), a frame due signed is packed and kept (one; the
+ * next waits, due). rc_link_signing_step does one SHA-256 block of that work per call, from the
+ * idle time between ticks; a check and a signature each take two calls, the held frame and
+ * the kept one taking turns when both wait. */
+void rc_link_signing_defer(rc_link *link, uint8_t on);
+
+/* One SHA-256 block of the deferred work (see rc_link_signing_defer) at now_us (the current
+ * tick's time). A check that completes acts on its frame or counts it, like rc_link_rx would;
+ * a signature that completes writes its whole signed frame into out (cap >= RC_LINK_TX_PEND_LEN
+ * bytes) and returns its length, for the platform to send; otherwise 0. Returns 0 at once with
+ * nothing to do, or with signing off or not deferred. */
+uint16_t rc_link_signing_step(rc_link *link, rc_ctx *core, uint8_t *out, uint16_t cap,
+                              uint32_t now_us);
 
 /* Turn signing off (frames are taken unchecked and sent unsigned again); wipes the key. */
 void rc_link_signing_off(rc_link *link);

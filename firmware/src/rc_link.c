@@ -8,6 +8,8 @@
 #include "rc_link_sha256.h"
 #include "rover_link.h"
 
+enum { RC_JOB_NONE = 0, RC_JOB_CHECK = 1, RC_JOB_SIGN = 2 }; /* rc_link_signing.job */
+
 #define MANUAL_FULL_SCALE 1000.0f
 #define MANUAL_SPEED_MPS 2.5f /* MANUAL_CONTROL.x = +-1000 means +-2.5 m/s (the dialect) */
 
@@ -133,10 +135,13 @@ uint64_t rc_link_signing_timestamp(rc_link *link, uint32_t now_us) {
     return link->signing.timestamp;
 }
 
+static int accept_signed(rc_link_signing *s, const mavlink_message_t *m, uint32_t now_us);
+
 int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t now_us) {
     rc_link_signing *s = &link->signing;
     if (!s->enabled) return RC_SIGN_OK;
     if (!(m->incompat_flags & MAVLINK_IFLAG_SIGNED)) return RC_SIGN_UNSIGNED;
+    if (s->defer) return RC_SIGN_SKIPPED; /* held for rc_link_signing_step */
     /* The budget: a check is two SHA-256 blocks (~6 ms on the Mega), so a flood must not make
      * a tick miss its deadline. Our own frames may be crowded out too; the command timer then
      * runs out and the core's failsafe stops the rover (SIGNING.md). */
@@ -152,8 +157,13 @@ int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t no
     uint8_t diff = 0;
     for (int k = 0; k < 6; ++k) diff |= (uint8_t)(sig[k] ^ m->signature[7 + k]);
     if (diff) return RC_SIGN_BAD;
-    /* only a frame made with our key gets this far, so a stranger cannot fill the table or
-     * push a stream's timestamp */
+    return accept_signed(s, m, now_us);
+}
+
+/* The timestamp rules for a frame whose signature is good: RC_SIGN_OK (and its stream's
+ * timestamp recorded) or RC_SIGN_REPLAY. Only a frame made with our key gets this far, so a
+ * stranger can neither fill the table nor push a stream's timestamp. */
+static int accept_signed(rc_link_signing *s, const mavlink_message_t *m, uint32_t now_us) {
     sign_clock(s, now_us);
     const uint64_t t = sig_timestamp(&m->signature[1]);
     const uint8_t link_id = m->signature[0];
@@ -181,8 +191,9 @@ int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t no
     return RC_SIGN_OK;
 }
 
-void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us) {
-    rc_link_signing *s = &link->signing;
+/* m made ready to sign: the signed flag, the CRC over the new header, our link id and next
+ * timestamp in its signature block (the 6 signature bytes left to make). */
+static void sign_prepare(rc_link_signing *s, mavlink_message_t *m, uint32_t now_us) {
     sign_clock(s, now_us);
     m->incompat_flags |= MAVLINK_IFLAG_SIGNED;
     uint16_t crc = crc_calculate(&m->len, MAVLINK_NUM_HEADER_BYTES - 1u);
@@ -194,7 +205,18 @@ void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us) {
     m->signature[0] = s->link_id;
     for (int k = 0; k < 6; ++k) m->signature[1 + k] = (uint8_t)(s->timestamp >> (8 * k));
     s->timestamp++; /* a fresh timestamp for every frame, as the spec asks */
-    signature_of(s, m, &m->signature[7]);
+}
+
+void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us) {
+    sign_prepare(&link->signing, m, now_us);
+    signature_of(&link->signing, m, &m->signature[7]);
+}
+
+void rc_link_sign_defer(rc_link *link, mavlink_message_t *m, uint32_t now_us) {
+    rc_link_signing *s = &link->signing;
+    sign_prepare(s, m, now_us);
+    memset(&m->signature[7], 0, 6);
+    s->tx_pend_len = (uint8_t)mavlink_msg_to_send_buffer(s->tx_pend, m);
 }
 
 uint32_t rc_link_counter(const rc_link *link, int which) {
@@ -353,6 +375,7 @@ static void hold_frame(rc_link *link, const mavlink_message_t *m) {
         return;
     }
     if (h->used) link->sign_skipped++; /* the one it replaces */
+    if (link->signing.job == RC_JOB_CHECK) link->signing.job = RC_JOB_NONE; /* its check too */
     h->used = 1;
     memcpy(h->header, &m->magic, MAVLINK_NUM_HEADER_BYTES);
     memcpy(h->payload, _MAV_PAYLOAD(m), m->len);
@@ -372,16 +395,21 @@ static void take_frame(rc_link *link, rc_ctx *core, const mavlink_message_t *m,
     }
 }
 
+/* The held frame as a mavlink_message_t again (its payload zero-filled past its length). */
+static void unhold(const rc_link_held_frame *h, mavlink_message_t *frame) {
+    memset(frame, 0, sizeof *frame);
+    memcpy(&frame->magic, h->header, MAVLINK_NUM_HEADER_BYTES);
+    memcpy(_MAV_PAYLOAD_NON_CONST(frame), h->payload, frame->len);
+    memcpy(frame->ck, h->ck, 2);
+    memcpy(frame->signature, h->signature, MAVLINK_SIGNATURE_BLOCK_LEN);
+}
+
 void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, uint32_t now_us) {
     rc_link_held_frame *h = &link->signing.held;
-    if (h->used && link->signing.check_tick_us != now_us) {
+    if (h->used && !link->signing.defer && link->signing.check_tick_us != now_us) {
         /* last tick's held frame goes first: it came before anything in this call */
         mavlink_message_t frame;
-        memset(&frame, 0, sizeof frame);
-        memcpy(&frame.magic, h->header, MAVLINK_NUM_HEADER_BYTES);
-        memcpy(_MAV_PAYLOAD_NON_CONST(&frame), h->payload, frame.len);
-        memcpy(frame.ck, h->ck, 2);
-        memcpy(frame.signature, h->signature, MAVLINK_SIGNATURE_BLOCK_LEN);
+        unhold(h, &frame);
         h->used = 0;
         take_frame(link, core, &frame, now_us);
     }
@@ -394,4 +422,89 @@ void rc_link_rx(rc_link *link, rc_ctx *core, const uint8_t *data, uint16_t n, ui
             link->frames_bad++;
         }
     }
+}
+
+/* ---- deferred hashing ---------------------------------------------------------------------- */
+
+void rc_link_signing_defer(rc_link *link, uint8_t on) {
+    rc_link_signing *s = &link->signing;
+    s->defer = on ? 1u : 0u;
+    s->job = RC_JOB_NONE;
+    s->tx_pend_len = 0;
+}
+
+static void put_bytes(uint8_t *msg, uint8_t *at, const uint8_t *p, uint8_t n) {
+    memcpy(msg + *at, p, n);
+    *at = (uint8_t)(*at + n);
+}
+
+/* The job's signature input, SHA-256-padded into two blocks: key + the frame from its STX to
+ * its timestamp (n + 32 <= 119 bytes, so two blocks always do). */
+static void job_message(const rc_link_signing *s, uint8_t msg[128]) {
+    uint8_t at = 0;
+    put_bytes(msg, &at, s->key, RC_LINK_KEY_LEN);
+    if (s->job == RC_JOB_CHECK) {
+        const rc_link_held_frame *h = &s->held;
+        put_bytes(msg, &at, h->header, MAVLINK_NUM_HEADER_BYTES);
+        put_bytes(msg, &at, h->payload, h->header[1]);
+        put_bytes(msg, &at, h->ck, 2);
+        put_bytes(msg, &at, h->signature, 7);
+    } else {
+        put_bytes(msg, &at, s->tx_pend, (uint8_t)(s->tx_pend_len - 6u));
+    }
+    const uint16_t bits = (uint16_t)(at * 8u);
+    msg[at++] = 0x80;
+    memset(msg + at, 0, (size_t)(126u - at));
+    msg[126] = (uint8_t)(bits >> 8);
+    msg[127] = (uint8_t)bits;
+}
+
+uint16_t rc_link_signing_step(rc_link *link, rc_ctx *core, uint8_t *out, uint16_t cap,
+                              uint32_t now_us) {
+    rc_link_signing *s = &link->signing;
+    if (!s->enabled || !s->defer) return 0;
+    if (s->job == RC_JOB_NONE) {
+        const uint8_t rx = s->held.used, tx = s->tx_pend_len != 0;
+        if (rx && (!tx || s->last_job != RC_JOB_CHECK)) {
+            s->job = RC_JOB_CHECK;
+        } else if (tx) {
+            s->job = RC_JOB_SIGN;
+        } else {
+            return 0;
+        }
+        s->job_blocks = 0;
+        rc_sha256 iv; /* its IV assigned in code: a table would be RAM on the AVR */
+        rc_sha256_init(&iv);
+        memcpy(s->job_state, iv.h, sizeof iv.h);
+    }
+    uint8_t msg[128];
+    job_message(s, msg);
+    rc_sha256_block_into(s->job_state, msg + 64u * s->job_blocks);
+    if (++s->job_blocks < 2u) return 0;
+    uint8_t sig[6];
+    rc_sha_put_word(sig, s->job_state[0]);
+    sig[4] = (uint8_t)(s->job_state[1] >> 24);
+    sig[5] = (uint8_t)(s->job_state[1] >> 16);
+    const uint8_t job = s->job;
+    s->job = RC_JOB_NONE;
+    s->last_job = job;
+    if (job == RC_JOB_SIGN) {
+        const uint8_t n = s->tx_pend_len;
+        s->tx_pend_len = 0;
+        if (cap < n) return 0; /* the platform's buffer is too small: the frame is lost */
+        memcpy(&s->tx_pend[n - 6u], sig, 6);
+        memcpy(out, s->tx_pend, n);
+        return n;
+    }
+    mavlink_message_t frame;
+    unhold(&s->held, &frame);
+    s->held.used = 0;
+    uint8_t diff = 0;
+    for (int k = 0; k < 6; ++k) diff |= (uint8_t)(sig[k] ^ frame.signature[7 + k]);
+    switch (diff ? RC_SIGN_BAD : accept_signed(s, &frame, now_us)) {
+    case RC_SIGN_OK: on_frame(link, core, &frame, now_us); break;
+    case RC_SIGN_BAD: link->sign_bad++; break;
+    default: link->sign_replay++; break;
+    }
+    return 0;
 }

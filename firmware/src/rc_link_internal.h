@@ -24,4 +24,9 @@ static const uint16_t RC_STREAM_PERIOD_MS[RC_LINK_STREAM_COUNT] = {
  * the one translation unit with the SHA-256 code, rc_link_sha256.h). */
 void rc_link_sign_msg(rc_link *link, mavlink_message_t *m, uint32_t now_us);
 
+/* Deferred hashing (rc_link_signing_defer): m prepared for signing as rc_link_sign_msg does,
+ * but packed into link->signing.tx_pend without its signature, which rc_link_signing_step
+ * makes later. The caller has checked that tx_pend is free and m->len fits. */
+void rc_link_sign_defer(rc_link *link, mavlink_message_t *m, uint32_t now_us);
+
 #endif

@@ -163,6 +163,20 @@ static void rc_sha256_update(rc_sha256 *s, const void *data, uint16_t n) {
     }
 }
 
+/* One block into chaining words h (native words; rc_sha256_init's IV to start), for a caller
+ * that pads its message itself and hashes it a block at a time (rc_link_signing_step). */
+static void rc_sha256_block_into(uint32_t h[8], const uint8_t block[64]) {
+#ifdef RC_SHA256_ASM
+    rc_sha256_block_avr(h, block);
+#else
+    rc_sha256 s;
+    memcpy(s.h, h, sizeof s.h);
+    memcpy(s.block, block, 64);
+    rc_sha256_block(&s);
+    memcpy(h, s.h, sizeof s.h);
+#endif
+}
+
 /* Finish and write the first 6 bytes of the digest (all MAVLink signing needs). */
 static void rc_sha256_final48(rc_sha256 *s, uint8_t out[6]) {
     const uint32_t bits = s->len * 8u;

@@ -12,6 +12,7 @@ typedef struct {
     uint8_t sign;      /* signing on */
     uint8_t sign_all;  /* ... for every frame, not only the low-rate ones */
     uint8_t sign_left; /* frames this tick may still sign (the check budget's share) */
+    uint8_t defer;     /* signed frames go to rc_link_signing.tx_pend (rc_link_signing_defer) */
     uint32_t now_us;
 } tx_buffer;
 
@@ -36,6 +37,7 @@ static int signs(const tx_buffer *tx, uint32_t msgid) {
 static int room(const tx_buffer *tx, uint32_t msgid, uint16_t payload_len) {
     const int sign = signs(tx, msgid);
     if (sign && !tx->sign_left) return 0; /* waits for a tick with no SHA-256 spent yet */
+    if (sign && tx->defer) return payload_len <= RC_LINK_TX_PEND_PAYLOAD; /* kept, not in buf */
     const uint16_t extra = sign ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u;
     return (uint32_t)tx->used + MAVLINK_NUM_NON_PAYLOAD_BYTES + extra + payload_len <= tx->cap;
 }
@@ -43,8 +45,12 @@ static int room(const tx_buffer *tx, uint32_t msgid, uint16_t payload_len) {
 /* Append the packed msg; room() has been checked for its message, so it fits. */
 static int put(rc_link *link, tx_buffer *tx, mavlink_message_t *msg) {
     if (signs(tx, msg->msgid)) {
-        rc_link_sign_msg(link, msg, tx->now_us);
         if (tx->sign_left != 0xFFu) tx->sign_left--;
+        if (tx->defer) { /* signed and sent by rc_link_signing_step */
+            rc_link_sign_defer(link, msg, tx->now_us);
+            return 1;
+        }
+        rc_link_sign_msg(link, msg, tx->now_us);
     }
     tx->used = (uint16_t)(tx->used + mavlink_msg_to_send_buffer(tx->buf + tx->used, msg));
     return 1;
@@ -253,10 +259,11 @@ uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_o
      * none in a tick that has already checked a frame (or was spent by
      * rc_link_signing_spend_tick); the frame stays due (SIGNING.md). */
     const rc_link_signing *sg = &l->signing;
-    const uint8_t sign_left = !sg->checks_per_tick ? 0xFFu
+    const uint8_t sign_left = sg->defer ? (sg->tx_pend_len ? 0u : 1u)
+                              : !sg->checks_per_tick ? 0xFFu
                               : (sg->check_tick_us == now_us && sg->checks_used) ? 0u
                                                                                   : 1u;
-    tx_buffer tx = {buf, cap, 0, sg->enabled, sg->sign_all, sign_left, now_us};
+    tx_buffer tx = {buf, cap, 0, sg->enabled, sg->sign_all, sign_left, sg->defer, now_us};
     const float dt = l->tx_started ? (float)(uint32_t)(now_us - l->last_tx_us) * 1e-6f : 0.0f;
     if (!l->tx_started) {
         /* stagger the streams (stream s first due s x 13 ms later, within its period), so
@@ -299,7 +306,7 @@ uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_o
         if (!send_param(l, &tx, c, l->param_next)) break;
         l->param_next++;
     }
-    if (sign_left != 0xFFu && tx.sign_left < sign_left) {
+    if (!sg->defer && sign_left != 0xFFu && tx.sign_left < sign_left) {
         /* a signature spent the tick's budget: no check after this in the same tick either
          * (a platform that transmits before it receives, avr/main.c) */
         l->signing.check_tick_us = now_us;

@@ -5,27 +5,8 @@
 #include "rc_test_util.h"
 #include "rover_link.h"
 #include "signing_vectors.h"
+#include "signing_util.h"
 
-typedef struct {
-    rig r;
-    rc_link link;
-} bench;
-
-/* Calibrated and disarmed, signing on with the vectors' key, our timestamp 0. */
-static void bench_init(bench *b, int signing) {
-    memset(b, 0, sizeof *b);
-    rig_init(&b->r, NULL);
-    rc_link_init(&b->link, 1, 1);
-    if (signing) rc_link_signing_set(&b->link, SV_KEY, 1, 0);
-    rig_calibrate(&b->r);
-}
-
-static void feed(bench *b, const uint8_t *frame, uint16_t n) {
-    rc_link_rx(&b->link, &b->r.ctx, frame, n, b->r.in.t_us);
-    rig_tick(&b->r);
-}
-
-#define FEED(b, v) feed((b), (v), (uint16_t)sizeof(v))
 
 static void assert_counts(const bench *b, uint32_t unsigned_n, uint32_t bad, uint32_t replay) {
     assert_int_equal(rc_link_counter(&b->link, RC_LINK_SIGN_UNSIGNED), unsigned_n);
@@ -227,49 +208,6 @@ static void test_with_sign_all_every_frame_is_signed_and_passes_the_librarys_che
 
 /* --- The check budget: at most checks_per_tick signature checks per tick ----------------- */
 
-/* A ground station's (or a stranger's) signer in the generated library: key, link id 0. */
-typedef struct {
-    mavlink_signing_t signing;
-    mavlink_status_t status;
-    uint8_t sysid;
-} signer;
-
-static void signer_init(signer *g, const uint8_t key[32], uint8_t sysid, uint64_t ts) {
-    memset(g, 0, sizeof *g);
-    memcpy(g->signing.secret_key, key, 32);
-    g->signing.flags = MAVLINK_SIGNING_FLAG_SIGN_OUTGOING;
-    g->signing.timestamp = ts;
-    g->status.signing = &g->signing;
-    g->sysid = sysid;
-}
-
-/* A freshly signed MANUAL_CONTROL, x in counts, enable button held; returns its length. */
-static uint16_t manual_frame(signer *g, int16_t x, uint8_t *buf) {
-    mavlink_manual_control_t mc;
-    memset(&mc, 0, sizeof mc);
-    mc.target = 1;
-    mc.x = x;
-    mc.buttons = SB_MANUAL_BUTTON_ENABLE;
-    mavlink_message_t m;
-    mavlink_msg_manual_control_encode_status(g->sysid, 190, &g->status, &m, &mc);
-    return mavlink_msg_to_send_buffer(buf, &m);
-}
-
-static uint16_t arm_frame(signer *g, uint8_t *buf) {
-    mavlink_command_long_t c;
-    memset(&c, 0, sizeof c);
-    c.target_system = 1;
-    c.target_component = 1;
-    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
-    c.param1 = 1.0f;
-    mavlink_message_t m;
-    mavlink_msg_command_long_encode_status(g->sysid, 190, &g->status, &m, &c);
-    return mavlink_msg_to_send_buffer(buf, &m);
-}
-
-static const uint8_t OTHER_KEY[32] = {9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9,
-                                      9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9};
-
 /* Frames parsed since the counters were ok0, uns0, skip0 less those refused before a check
  * (unsigned, skipped): the checks made, plus the frame now held over, if any. */
 static uint32_t checks_since(const rc_link *l, uint32_t ok0, uint32_t uns0, uint32_t skip0) {
@@ -449,18 +387,6 @@ static void test_a_steady_flood_never_passes_the_budget_and_ends_in_our_control_
     (void)state;
     flood(0);
     flood(1);
-}
-
-/* Signed frames in a transmit buffer (parsed with the library). */
-static int signed_frames(const uint8_t *buf, uint16_t len) {
-    mavlink_message_t rx, m;
-    mavlink_status_t ps, out_st;
-    memset(&ps, 0, sizeof ps);
-    int n = 0;
-    for (uint16_t k = 0; k < len; ++k)
-        if (mavlink_frame_char_buffer(&rx, &ps, buf[k], &m, &out_st) == MAVLINK_FRAMING_OK)
-            n += (m.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0;
-    return n;
 }
 
 /* The Mega's loop order (avr/main.c): rc_tick, transmit, receive, each hash gated on the time
