@@ -153,7 +153,9 @@ static uint32_t cycles_now(uint32_t *overflows) {
 #define RADIO_DORn DOR0
 #define RADIO_FEn FE0
 #define RADIO_UDREn UDRE0
+#define RADIO_UDRIEn UDRIE0
 #define RADIO_RX_vect USART0_RX_vect
+#define RADIO_UDRE_vect USART0_UDRE_vect
 #else
 #define RADIO_UBRRn UBRR1
 #define RADIO_UCSRnA UCSR1A
@@ -169,7 +171,9 @@ static uint32_t cycles_now(uint32_t *overflows) {
 #define RADIO_DORn DOR1
 #define RADIO_FEn FE1
 #define RADIO_UDREn UDRE1
+#define RADIO_UDRIEn UDRIE1
 #define RADIO_RX_vect USART1_RX_vect
+#define RADIO_UDRE_vect USART1_UDRE_vect
 #endif
 
 #define RADIO_BAUD 115200UL
@@ -196,7 +200,9 @@ static volatile uint8_t rx_tail;      /* next read: the main loop */
 static volatile uint16_t rx_lost;     /* bytes lost: ring full, UART overrun or framing error */
 
 static uint8_t tx_ring[RING_SIZE];
-static uint8_t tx_head, tx_tail;      /* both moved by the main loop only (polled TX) */
+static uint8_t tx_head;               /* next write: the main loop */
+static volatile uint8_t tx_tail;      /* next read: the main loop (nRF24) or the UDRE interrupt
+                                       * (UART) */
 static uint8_t tx_chunk[TX_CHUNK];    /* rc_link_tx writes whole frames here, then the ring */
 
 /* One received byte into the ring (the RX interrupt; the bench's ground station). */
@@ -276,14 +282,26 @@ ISR(RADIO_RX_vect) {
     rx_push(c);
 }
 
-/* Polled transmit: feed UDRn from the ring while it has room. The main loop calls this while
- * it waits for the next tick, so the UART idles during the tick's own work (half the period
- * on average, up to 95 % of it on the busiest ticks): the downlink carries at most the idle
- * share of 11.5 KB/s (the bench models exactly that). A UDRE interrupt would use it all. */
-static void radio_poll(void) {
-    while (tx_tail != tx_head && (RADIO_UCSRnA & _BV(RADIO_UDREn))) {
-        RADIO_UDRn = tx_ring[tx_tail++];
+/* Interrupt-driven transmit: the UDRE interrupt feeds UDRn from the ring, during the tick's
+ * work and the idle time's SHA-256 blocks too (signing_idle: 1.5 ms each, in which a polled
+ * UART would send two bytes), so the downlink can use all of 11.5 KB/s. It turns itself off
+ * when the ring is empty; radio_poll turns it on when there is something to send. */
+ISR(RADIO_UDRE_vect) {
+    const uint8_t tail = tx_tail;
+    if (tail == tx_head) {
+        RADIO_UCSRnB &= (uint8_t)~_BV(RADIO_UDRIEn);
+        return;
     }
+    RADIO_UDRn = tx_ring[tail];
+    tx_tail = (uint8_t)(tail + 1u);
+}
+
+static void radio_poll(void) {
+    if (tx_tail == tx_head) return;
+    const uint8_t sreg = SREG; /* the interrupt clears UDRIE in the same register */
+    cli();
+    RADIO_UCSRnB |= _BV(RADIO_UDRIEn);
+    SREG = sreg;
 }
 
 static void radio_start(void) {}
@@ -396,8 +414,28 @@ static __attribute__((noinline)) void signing_boot(void) {
     sign_store_avr_boot(&rc_sign_store, key, 0);
     if (rc_sign_store.key_state == SIGN_KEY_OK) {
         rc_link_signing_set(&radio, key, 1u, sign_store_start_timestamp(&rc_sign_store));
+        rc_link_signing_defer(&radio, 1u); /* hashing between ticks: signing_idle */
     }
     for (volatile uint8_t *p = key; p < key + sizeof key; ++p) *p = 0;
+}
+
+/* While the loop waits for its tick, with signing on: one SHA-256 block (~1.5 ms) of the held
+ * frame's check or the kept frame's signature (rc_link_signing_step: a check or a signature
+ * takes two). A tick so starts at most one block late, and never holds a whole hash: the armed
+ * tick (~7 ms) plus a hash (~3.2 ms) would not fit its 10 ms (SIGNING.md). A signed frame the
+ * step completes goes into the transmit ring, waiting here for room if it must. */
+static uint8_t signed_frame[RC_LINK_TX_PEND_LEN];
+static uint8_t signed_len;
+static void signing_idle(uint32_t t_us) {
+    if (!radio.signing.enabled) return;
+    if (!signed_len) {
+        signed_len = (uint8_t)rc_link_signing_step(&radio, &core, signed_frame,
+                                                   sizeof signed_frame, t_us);
+    }
+    if (signed_len && tx_room() >= signed_len) {
+        for (uint8_t k = 0; k < signed_len; ++k) tx_ring[tx_head++] = signed_frame[k];
+        signed_len = 0;
+    }
 }
 
 /* Every tick with signing on: the timestamp saved at every disarm and every 10 s, one EEPROM
@@ -470,12 +508,17 @@ int main(void) {
 
     tick_account_init(&book, tick_avr_counter());
     adc_avr_start();
+    uint32_t t_last_us = 0;
     for (;;) {
-        while (!tick_due(&book, tick_avr_counter())) radio_poll();
+        while (!tick_due(&book, tick_avr_counter())) {
+            radio_poll();
+            signing_idle(t_last_us);
+        }
         const uint32_t start = cycles_now(0);
         const uint8_t mode = core.mode;
         tick_account_begin(&book, tick_avr_counter());
         const uint32_t t_us = tick_time_us(&book, TICK_AVR_PERIOD_US);
+        t_last_us = t_us;
 
         sensors_read(&in, t_us);
         radio_rx(t_us);

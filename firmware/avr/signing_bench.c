@@ -43,6 +43,10 @@ static uint16_t our_manual(uint8_t *dst) {
     return mavlink_msg_to_send_buffer(dst, &m);
 }
 
+static uint32_t step_max, steps; /* deferred hashing: the longest step, steps with a block */
+
+/* One tick (rx, rc_tick, tx), timed; with deferred hashing then the idle time's steps, at
+ * most 3 (the armed tick leaves ~70 k of the 160 k cycles), each timed apart. */
 static uint32_t tick(const uint8_t *data, uint16_t n) {
     uint32_t a = now_cycles();
     rc_link_rx(&link, &core, data, n, t_us);
@@ -50,6 +54,15 @@ static uint32_t tick(const uint8_t *data, uint16_t n) {
     rc_tick(&core, &in, &out);
     (void)rc_link_tx(&link, &core, &in, &out, buf, sizeof buf, t_us);
     uint32_t c = now_cycles() - a;
+    for (int k = 0; k < 3 && link.signing.defer; ++k) {
+        if (!link.signing.job && !link.signing.held.used && !link.signing.tx_pend_len) break;
+        uint8_t f[RC_LINK_TX_PEND_LEN];
+        const uint32_t b = now_cycles();
+        (void)rc_link_signing_step(&link, &core, f, sizeof f, t_us);
+        const uint32_t d = now_cycles() - b;
+        if (d > step_max) step_max = d;
+        steps++;
+    }
     t_us += 10000;
     return c;
 }
@@ -60,16 +73,21 @@ static uint32_t tick(const uint8_t *data, uint16_t n) {
 #define RADIO_MAX_BYTES_PER_TICK 171u
 
 /* scenario: 0 signing off, 1 on, 2 on + sign_all, 3 on + flood of 10 foreign frames/tick (440 B:
- * beyond any radio, the parser's cost), 4 on + foreign frames filling what the radio can carry */
+ * beyond any radio, the parser's cost), 4 on + foreign frames filling what the radio can carry;
+ * 5 and 6: 1 and 4 with deferred hashing (the flight image's: avr/main.c) */
 static void run(int scenario, uint32_t *mean, uint32_t *max, uint8_t *mode_end) {
+    const int defer = scenario >= 5;
+    if (defer) scenario = scenario == 5 ? 1 : 4;
     rc_init(&core, &p);
     rc_link_init(&link, 1, 1);
     rc_link_init(&gcs, 255, 190);
     t_us = 1000000;
+    step_max = steps = 0;
     rc_link_signing_set(&gcs, SV_KEY, 0, SV_TS);
     if (scenario) {
         rc_link_signing_set(&link, SV_KEY, 1, 0);
         rc_link_signing_config(&link, 1, scenario == 2);
+        rc_link_signing_defer(&link, (uint8_t)defer);
     }
     for (int k = 0; k < 120; ++k) (void)tick(up, 0); /* calibration */
     uint16_t n = our_manual(up);
@@ -140,11 +158,12 @@ int main(void) {
     char line[200];
     snprintf(line, sizeof line, "CHECK ok=%d:%lu bad=%d:%lu skipped=%d:%lu\n", r0, (unsigned long)c_ok, r1, (unsigned long)c_bad, r2, (unsigned long)c_skip);
     puts_(line);
-    static const char *const NAME[5] = {"off", "on", "on+sign_all", "on+flood10", "on+flood_radio"};
-    for (int s = 0; s < 5; ++s) {
+    static const char *const NAME[7] = {"off", "on", "on+sign_all", "on+flood10", "on+flood_radio",
+                                        "deferred", "deferred+flood_radio"};
+    for (int s = 0; s < 7; ++s) {
         uint32_t mean, mx; uint8_t mode;
         run(s, &mean, &mx, &mode);
-        snprintf(line, sizeof line, "TICK %s mean=%lu max=%lu mode_end=%u skipped=%lu bytes=%u\n", NAME[s], (unsigned long)mean, (unsigned long)mx, mode, (unsigned long)rc_link_counter(&link, RC_LINK_SIGN_SKIPPED), bytes_max);
+        snprintf(line, sizeof line, "TICK %s mean=%lu max=%lu mode_end=%u skipped=%lu bytes=%u step_max=%lu steps=%lu\n", NAME[s], (unsigned long)mean, (unsigned long)mx, mode, (unsigned long)rc_link_counter(&link, RC_LINK_SIGN_SKIPPED), bytes_max, (unsigned long)step_max, (unsigned long)steps);
         puts_(line);
     }
     while (!(UCSR0A & _BV(TXC0))) {}
