@@ -34,6 +34,7 @@ from .test_sign_eeprom import crc8_by_division, hex_to_image
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 WAIT_S = 30.0  # generous: waits end as soon as the event is seen; no timing is asserted
 SAVE_INTERVAL = 10 * TIMESTAMP_UNITS_PER_S  # drv_sign_store.h SIGN_STORE_SAVE_INTERVAL_US
+ARMED_MS = 3000  # rover time armed under the signed uplink and the stranger's disarms
 RING, SLOT, SLOTS = 64, 8, 128  # drv_sign_store.h layout
 ARM = dialect.MAV_CMD_COMPONENT_ARM_DISARM
 
@@ -220,11 +221,12 @@ def flown(provisioned):
             pty.pump(lambda: _acks(pty, n_b), 0.5, ours_and_unsigned)
         rec["arm_acks"] = _acks(pty, n_b)
         i_armed = len(pty.got)
-        # half a second of rover time armed (SB_MOTORS' time_boot_ms), disarms arriving unsigned
+        # 3 s of rover time armed (SB_MOTORS' time_boot_ms), disarms arriving unsigned: every
+        # check and signature between the ticks keeps up (a starved one would end in failsafe)
         first = pty.pump(lambda: pty.of("SB_MOTORS", i_armed), WAIT_S, ours_and_unsigned)
         t0 = first[0].time_boot_ms if first else 0
         pty.pump(
-            lambda: any(m.time_boot_ms >= t0 + 500 for m in pty.of("SB_MOTORS", i_armed)),
+            lambda: any(m.time_boot_ms >= t0 + ARMED_MS for m in pty.of("SB_MOTORS", i_armed)),
             WAIT_S,
             ours_and_unsigned,
         )
@@ -275,7 +277,7 @@ def test_our_signed_ground_station_arms_it_and_the_unsigned_disarms_do_nothing(f
     accepted = [m for m in flown["arm_acks"] if m.result == dialect.MAV_RESULT_ACCEPTED]
     assert accepted, "our signed arm command was never accepted"
     motors = flown["armed_motors"]
-    assert motors and motors[-1].time_boot_ms - motors[0].time_boot_ms >= 500
+    assert motors and motors[-1].time_boot_ms - motors[0].time_boot_ms >= ARMED_MS
     assert all(m.mode == dialect.SB_FIRMWARE_MODE_ARMED for m in motors)
 
 
