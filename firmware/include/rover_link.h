@@ -17,7 +17,7 @@
  * (SHA-256 of key + header + payload + CRC + link id + timestamp, first 6 bytes) with a
  * timestamp newer than the last one accepted from its (sysid, compid, link id) stream, or it is
  * dropped unread and counted by reason (sign_unsigned, sign_bad, sign_replay); nothing passes
- * unsigned, HEARTBEAT included. A check costs ~6 ms on the Mega, so at most checks_per_tick
+ * unsigned, HEARTBEAT included. A check costs ~3.2 ms on the Mega, so at most checks_per_tick
  * signed frames are checked per tick (all rc_link_rx calls with the same now_us; 1 after
  * rc_link_signing_set): of the frames beyond, one is held over and checked first on the next
  * rc_link_rx call of a later tick (a command before a MANUAL_CONTROL or HEARTBEAT, else the
@@ -25,8 +25,10 @@
  * are signed if low-rate (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE);
  * the 10-25 Hz ATTITUDE and SB_* streams only with sign_all (rc_link_signing_config); with a
  * budget, one a tick and none in a tick that checked a frame (the frame stays due). The
- * counters go out in SYS_STATUS errors_count1..4. The check is rc_link's own (the library's parse-time check and
- * signing code stay compiled out on the AVR, mavlink_avr.h), so host and Mega behave alike.
+ * counters go out in SYS_STATUS errors_count1..4. The check is rc_link's own (the library's
+ * parse-time check and signing code stay compiled out on the AVR, mavlink_avr.h), so host and
+ * Mega behave alike. The Mega's flight loop hashes between its ticks instead
+ * (rc_link_signing_defer, rc_link_signing_step).
  */
 #ifndef ROVER_LINK_H
 #define ROVER_LINK_H

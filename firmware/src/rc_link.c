@@ -142,7 +142,7 @@ int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t no
     if (!s->enabled) return RC_SIGN_OK;
     if (!(m->incompat_flags & MAVLINK_IFLAG_SIGNED)) return RC_SIGN_UNSIGNED;
     if (s->defer) return RC_SIGN_SKIPPED; /* held for rc_link_signing_step */
-    /* The budget: a check is two SHA-256 blocks (~6 ms on the Mega), so a flood must not make
+    /* The budget: a check is two SHA-256 blocks (~3.2 ms on the Mega), so a flood must not make
      * a tick miss its deadline. Our own frames may be crowded out too; the command timer then
      * runs out and the core's failsafe stops the rover (SIGNING.md). */
     if (s->check_tick_us != now_us) {

@@ -18,7 +18,7 @@ typedef struct {
 
 /* Whether a frame of message msgid goes out signed: with signing on, the low-rate ones (1 Hz
  * or on request: they carry mode, arming, battery, acks, parameters), the 5-25 Hz streams only
- * with sign_all. Signing one costs ~96 k cycles on the Mega (SIGNING.md). */
+ * with sign_all. Signing one costs ~49 k cycles on the Mega (SIGNING.md). */
 static int signs(const tx_buffer *tx, uint32_t msgid) {
     if (!tx->sign) return 0;
     if (tx->sign_all) return 1;
