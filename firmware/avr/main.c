@@ -23,7 +23,7 @@
  *                    (bridge/GATEWAY.md): transmit ring out in payloads of up to 32 bytes,
  *                    the gateway's ACK payloads into the receive ring
  *   -DRC_RADIO_UART1 Serial1 (TX1 pin 18, RX1 pin 19), 115200 baud 8N1: a USB-serial adapter
- *                    or a transparent telemetry radio (SiK); RX interrupt, polled TX
+ *                    or a transparent telemetry radio (SiK); RX and UDRE interrupts
  *   -DRC_RADIO_UART0 the same on UART0 (below)
  *
  * RC_RADIO_UART0 build (build/avr/rover_core_uart0.elf, `make avr-sim`): the very same program
@@ -46,7 +46,7 @@
  * that lives on the AVR: it packs MAVLink frames with the generated library (HEARTBEAT at 1 Hz,
  * MANUAL_CONTROL at 20 Hz, MAV_CMD_COMPONENT_ARM_DISARM every 0.5 s until acknowledged, then
  * silence from tick 400 on: failsafe) straight into the RX ring, and parses what the transmit
- * ring drains in the time the loop would leave the polled UART, at its bit rate. Sensors follow
+ * ring drains at the UART's bit rate (interrupt-driven, as the flight image's). Sensors follow
  * a synthetic drive (boot calibration, armed control with moving sensors, failsafe). Every
  * rc_link_rx call, rc_tick and rc_link_tx call is timed with Timer1 at clk/1, extended to 32
  * bits by its overflow interrupt; per-mode min/max/sum cycles, byte counts, what the ground
@@ -795,14 +795,15 @@ static void gcs_on_frame(const mavlink_message_t *m, uint16_t k) {
     }
 }
 
-/* The downlink: the polled UART sends while the loop waits, i.e. in the part of the 10 ms
- * period the tick's work leaves (busy cycles), one byte per 10 bit times. */
+/* The downlink: the flight image's UART sends on its UDRE interrupt, during the tick's work as
+ * well as the wait: one byte per 10 bit times over the whole 10 ms period (busy_cycles, the
+ * tick's work, no longer holds it back). */
 #define CYCLES_PER_BYTE ((uint32_t)(F_CPU * 10UL / RADIO_BAUD_ACTUAL))
 
 static void gcs_downlink(uint32_t busy_cycles, uint16_t k) {
     static uint32_t credit;
-    const uint32_t period = (uint32_t)(params.tick_s * (float)F_CPU + 0.5f);
-    credit += busy_cycles < period ? period - busy_cycles : 0u;
+    (void)busy_cycles;
+    credit += (uint32_t)(params.tick_s * (float)F_CPU + 0.5f);
     while (tx_tail != tx_head && credit >= CYCLES_PER_BYTE) {
         credit -= CYCLES_PER_BYTE;
         gcs.wire_bytes++;

@@ -9,8 +9,8 @@ The bench firmware (avr/main.c built with -DRC_AVR_BENCH) packs the ground stati
 with the generated MAVLink library (HEARTBEAT 1 Hz, MANUAL_CONTROL 20 Hz, arm every 0.5 s
 until acknowledged, silence from 4 s on) into the radio's RX ring, runs the flight loop's
 rc_link_rx / rc_tick / rc_link_tx through boot calibration, armed control and failsafe, times
-each call with Timer1 at clk/1, lets the ground station parse what the polled UART would have
-sent in the rest of each period, and prints one "RCBENCH {...}" line of integers on UART0,
+each call with Timer1 at clk/1, lets the ground station parse what the interrupt-driven UART
+would have sent in each period, and prints one "RCBENCH {...}" line of integers on UART0,
 which simavr echoes (coloured, in chunks) on stderr. This script reassembles that line, checks
 the run (the core initialised; arming was acknowledged and the rover reported armed, then
 failsafe, in its own telemetry; no frame was lost or corrupt either way; Timer1 timed a known
@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  rc_link_tx: {tx['bytes']} B ({tx['bytes_per_s']:g} B/s), at most"
         f" {tx['max_bytes_per_call']} B a call (cap {tx['cap_per_call']} B),"
-        f" {tx['frames_deferred']} frames deferred; the polled UART1 at {radio['baud']} baud"
+        f" {tx['frames_deferred']} frames deferred; the UART1 at {radio['baud']} baud"
         f" sent {radio['wire_bytes_per_s']:g} B/s, at most {radio['tx_ring_peak_bytes']} B waiting"
     )
     print(
