@@ -37,12 +37,14 @@ AVR_LDFLAGS := -Wl,--gc-sections
 # avr/mavlink_avr.[ch]: the MAVLink library's message table in flash, no signing code (2.6 KB
 # of RAM otherwise: avr-gcc keeps const data in RAM)
 AVR_SRC := avr/main.c avr/mavlink_avr.c $(SRC) $(wildcard avr/drivers/*.c)
-AVR_HDR := $(HDR) avr/mavlink_avr.h $(DRV_HDR)
+AVR_HDR := $(HDR) avr/mavlink_avr.h avr/loop_common.h $(DRV_HDR)
 AVR_RAM_BUDGET_PCT := 50
 # One object per source, each with its -fstack-usage frame sizes (.su) next to it: size_report.py
 # adds them up along the ELF's call graph for the worst-case stack.
 AVR_FLIGHT_OBJ := $(patsubst %.c,build/avr/flight/%.o,$(notdir $(AVR_SRC)))
-AVR_BENCH_OBJ := $(patsubst %.c,build/avr/bench/%.o,$(notdir $(AVR_SRC)))
+# the bench: avr/bench_main.c instead of the flight loop (avr/loop_common.h is what they share)
+AVR_BENCH_SRC := avr/bench_main.c $(filter-out avr/main.c,$(AVR_SRC))
+AVR_BENCH_OBJ := $(patsubst %.c,build/avr/bench/%.o,$(notdir $(AVR_BENCH_SRC)))
 AVR_UART0_OBJ := $(patsubst %.c,build/avr/uart0/%.o,$(notdir $(AVR_SRC)))
 SIMAVR_INC ?= /usr/include/simavr
 # SHA-256's block function in AVR assembly (avr/rc_sha256_avr.S; SIGNING.md has its cost),

@@ -5,7 +5,7 @@ ELF in simavr with a MAVLink ground station on the AVR itself.
     python3 avr/run_bench.py build/avr/rover_core_bench.elf [--su-dir build/avr/bench]
         [--json-out build/avr/bench.json]
 
-The bench firmware (avr/main.c built with -DRC_AVR_BENCH) packs the ground station's frames
+The bench firmware (avr/bench_main.c, built with -DRC_AVR_BENCH) packs the ground station's frames
 with the generated MAVLink library (HEARTBEAT 1 Hz, MANUAL_CONTROL 20 Hz, arm every 0.5 s
 until acknowledged, silence from 4 s on) into the radio's RX ring, runs the flight loop's
 rc_link_rx / rc_tick / rc_link_tx through boot calibration, armed control and failsafe, times
