@@ -109,9 +109,10 @@ build/avr/uart0/%.o: %.c $(AVR_HDR)
 build/avr/rover_core_uart0.elf: $(AVR_UART0_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
-build/host/simavr_pty: avr/simavr_pty.c
+build/host/simavr_pty: avr/simavr_pty.c avr/simavr_board.c avr/simavr_board.h
 	@mkdir -p $(dir $@)
-	$(CC) -std=c99 -O2 -Wall -Wextra -Werror -isystem $(SIMAVR_INC) $< -o $@ -lsimavr -lutil
+	$(CC) -std=c99 -O2 -Wall -Wextra -Werror -isystem $(SIMAVR_INC) avr/simavr_pty.c \
+		avr/simavr_board.c -o $@ -lsimavr -lutil
 
 avr-sim: build/avr/rover_core_uart0.elf build/avr/rover_core_uart0.hex build/host/simavr_pty
 	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \

@@ -12,14 +12,14 @@
  * is never overrun in the simulator (the firmware's own ring can still overflow, as on the
  * board, and counts it).
  *
- * The board around the AVR, as the rover at rest, level, on a charged pack: two MPU-6050s on
- * the TWI bus (0x68 pendulum, 0x69 differential box: WHO_AM_I, configuration writes, 14-byte
- * bursts of a still IMU), 3.509 V on ADC0 (a 28.07 V pack through 1:8) and 2.553 V on ADC1
+ * The board around the AVR (avr/simavr_board.c), as the rover at rest, level, on a charged
+ * pack: two MPU-6050s on the TWI bus (0x68 pendulum, 0x69 differential box: WHO_AM_I,
+ * configuration writes, 14-byte bursts of a still IMU), 3.509 V on ADC0 (a 28.07 V pack through 1:8) and 2.553 V on ADC1
  * (ACS712-30A at 0.8 A), AVcc 5 V; two LS7366R encoder counters at rest on the SPI (SS/ on
  * PL3 = pin 46 and PL4 = pin 45: MDR0/MDR1 written and read back, CNTR 0, LOAD OTR / RD OTR;
  * the cycles between the two chips' LOAD OTR go out in TICKSTATS as "ls7366r") and encoder
- * pins that never change (the PCINT build). Two simavr 1.6 TWI bugs are
- * corrected here as the chip behaves (datasheet 2549Q section 24): SLA+W is reported as a data
+ * pins that never change (the PCINT build). Two simavr 1.6 TWI bugs are corrected there as
+ * the chip behaves (datasheet 2549Q section 24): SLA+W is reported as a data
  * byte (0x28/0x30 for 0x18/0x20) and writing TWINT does not clear it without the TWI interrupt.
  *
  * Pacing: every 1 ms of AVR time the harness compares the AVR's cycle count with the wall clock
@@ -68,48 +68,14 @@
 #include <sim_elf.h>
 #include <sim_irq.h>
 
+#include "simavr_board.h"
+
 #define SRAM_SYMBOL_BASE 0x800000u /* where avr-ld puts data addresses */
 #define IN_BUF 65536u              /* host -> AVR bytes waiting for the UART */
 #define OUT_BUF 65536u             /* AVR -> host bytes waiting for the pty */
 #define MAX_SLIP_S 0.05
 #define N_MODES 4
 static const char *const MODE_NAMES[N_MODES] = {"calibrating", "disarmed", "armed", "failsafe"};
-
-/* ---- the board around the AVR: a rover at rest, level, on a charged pack -------------------- */
-
-#define MPU_WHO_AM_I 0x75u
-#define MPU_PWR_MGMT_1 0x6Bu
-#define MPU_ACCEL_XOUT_H 0x3Bu
-#define MPU_RESET 0x80u
-#define PACK_V_MV 3509u /* ADC0: a 28.07 V pack through the 1:8 divider */
-#define PACK_I_MV 2553u /* ADC1: ACS712-30A at 0.8 A (2.5 V + 66 mV/A) */
-
-/* Two MPU-6050s on the TWI bus (AD0 low 0x68: pendulum, high 0x69: differential box): a
- * register file with WHO_AM_I, auto-incrementing reads and writes from the register pointer a
- * write sets, a reset bit that restores it; the 14 data registers hold a still, level IMU
- * (+1 g on z at 8192 LSB/g, a few LSB of offset, 36.53 C). */
-typedef struct {
-    uint8_t addr7;
-    uint8_t reg[128];
-    uint8_t ptr;
-    uint8_t wrote_ptr; /* the first byte of a write is the register pointer */
-} mpu6050_part;
-
-static const int16_t MPU_REST[2][7] = {
-    {95, -40, 8150, 0, -21, 14, 6},  /* accel x y z, temp, gyro x y z */
-    {-60, 25, 8230, 0, 12, -33, 9},
-};
-
-static void mpu_reset(mpu6050_part *m, int which) {
-    memset(m->reg, 0, sizeof m->reg);
-    m->reg[MPU_WHO_AM_I] = 0x68u;
-    m->reg[MPU_PWR_MGMT_1] = 0x40u; /* SLEEP after power-up */
-    for (int k = 0; k < 7; ++k) {
-        const uint16_t v = (uint16_t)MPU_REST[which][k];
-        m->reg[MPU_ACCEL_XOUT_H + 2 * k] = (uint8_t)(v >> 8);
-        m->reg[MPU_ACCEL_XOUT_H + 2 * k + 1] = (uint8_t)v;
-    }
-}
 
 /* rc_loop_stats in avr/main.c, version 1: byte offsets (avr-gcc packs, little endian) */
 enum {
@@ -136,22 +102,6 @@ static struct {
     uint64_t rx_bytes, tx_bytes, rx_dropped, tx_dropped;
     uint32_t stats_addr; /* index of rc_loop_stats in avr->data, 0 = not found */
     uint32_t sign_addr;  /* index of rc_sign_store in avr->data, 0 = not found */
-    mpu6050_part mpu[2];
-    mpu6050_part *selected; /* the IMU addressed since the last START, or NULL */
-    avr_irq_t *twi_in;
-    uint64_t twi_msgs;
-    int sla_w_sent; /* a START with a write address went out: its status is due */
-    struct {
-        int selected;       /* SS/ low */
-        int idx;            /* bytes of this transmission cycle */
-        uint8_t ir, mdr0, mdr1;
-        uint32_t cntr, otr; /* at rest: CNTR stays 0 */
-        uint64_t loads;     /* LOAD OTR instructions */
-        avr_cycle_count_t load_cycle;
-    } ls[2];
-    avr_irq_t *spi_in;
-    uint8_t spi_miso; /* the byte the SPI completes with */
-    uint64_t ls_skew_max, ls_skew_n, ls_skew_sum; /* cycles, encoder 1's LOAD to encoder 2's */
 } h;
 
 static void on_signal(int sig) {
@@ -198,163 +148,6 @@ static void pump_in(void) {
         h.rx_bytes++;
         avr_raise_irq(h.uart_in, c);
     }
-}
-
-#define TWSR_ADDR 0xB9u
-#define TWCR_ADDR 0xBCu
-
-/* The TWI master's bus conditions (simavr's avr_twi: a START carries the address byte; a
- * slave answers at once with an ACK, or with the byte a READ asks for). */
-static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
-    (void)irq;
-    (void)param;
-    avr_twi_msg_irq_t v;
-    v.u.v = value;
-    h.twi_msgs++;
-    /* simavr 1.6 leaves TWINT set when polled firmware writes it to start the next step
-     * (only an enabled TWI interrupt clears it); the master sends a bus message exactly then */
-    if (v.u.twi.msg & (TWI_COND_START | TWI_COND_WRITE | TWI_COND_READ)) {
-        h.avr->data[TWCR_ADDR] &= (uint8_t)~0x80u;
-    }
-    if (v.u.twi.msg & TWI_COND_STOP) h.selected = NULL;
-    if (v.u.twi.msg & TWI_COND_START) {
-        h.sla_w_sent = !(v.u.twi.addr & 1u);
-        h.selected = NULL;
-        for (int i = 0; i < 2; ++i) {
-            if (h.mpu[i].addr7 == (v.u.twi.addr >> 1)) h.selected = &h.mpu[i];
-        }
-        if (h.selected) {
-            h.selected->wrote_ptr = 0;
-            avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_ACK, v.u.twi.addr, 1));
-        }
-    }
-    mpu6050_part *m = h.selected;
-    if (!m) return;
-    if (v.u.twi.msg & TWI_COND_WRITE) {
-        avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_ACK, v.u.twi.addr, 1));
-        if (!m->wrote_ptr) {
-            m->ptr = v.u.twi.data & 0x7Fu;
-            m->wrote_ptr = 1;
-        } else {
-            if (m->ptr == MPU_PWR_MGMT_1 && (v.u.twi.data & MPU_RESET)) {
-                mpu_reset(m, m == &h.mpu[0] ? 0 : 1);
-            } else if (m->ptr != MPU_WHO_AM_I && (m->ptr < MPU_ACCEL_XOUT_H || m->ptr >= 0x49u)) {
-                m->reg[m->ptr] = v.u.twi.data; /* the data registers are the sensor's own */
-            }
-            m->ptr = (uint8_t)((m->ptr + 1u) & 0x7Fu);
-        }
-    }
-    if (v.u.twi.msg & TWI_COND_READ) {
-        avr_raise_irq(h.twi_in, avr_twi_irq_msg(TWI_COND_READ, v.u.twi.addr, m->reg[m->ptr]));
-        m->ptr = (uint8_t)((m->ptr + 1u) & 0x7Fu);
-    }
-}
-
-/* simavr 1.6 reports SLA+W as a data byte (0x28/0x30 instead of 0x18/0x20, fixed upstream
- * later): put the datasheet's status into TWSR before the firmware sees it. */
-static void twi_status_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
-    (void)irq;
-    (void)param;
-    if (h.sla_w_sent && (value == 0x28u || value == 0x30u)) {
-        const uint8_t fixed = value == 0x28u ? 0x18u : 0x20u;
-        h.avr->data[TWSR_ADDR] = (uint8_t)((h.avr->data[TWSR_ADDR] & 0x07u) | fixed);
-    }
-    h.sla_w_sent = 0;
-}
-
-/* The LS7366R counters (datasheet IR byte: B7:B6 CLR/RD/WR/LOAD, B5:B3 the register). simavr
- * 1.6 completes every SPI byte 100 us after the SPDR write whatever the clock divider (the
- * counters' 12 bytes a tick would take 1.2 ms instead of 48 us, and starve the polled UART):
- * the harness wraps the SPI's SPDR write, disarms that completion and completes the byte itself
- * after 8 SCK periods of the divider in SPCR/SPSR, through the SPI's input IRQ, which puts MISO
- * into SPDR and sets SPIF. Nothing selected: MISO reads 0, as simavr leaves it. */
-#define SPCR_ADDR 0x4Cu
-#define SPSR_ADDR 0x4Du
-#define SPDR_ADDR 0x4Eu
-
-static void ls_cs_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
-    (void)irq;
-    const int i = (int)(intptr_t)param;
-    h.ls[i].selected = value == 0u;
-    h.ls[i].idx = 0;
-}
-
-static avr_cycle_count_t spi_done(struct avr_t *avr, avr_cycle_count_t when, void *param) {
-    (void)avr;
-    (void)when;
-    (void)param;
-    avr_raise_irq(h.spi_in, h.spi_miso);
-    return 0;
-}
-
-static uint8_t ls_byte(int i, uint8_t mosi, avr_cycle_count_t done) {
-    const int k = h.ls[i].idx++ - 1; /* data byte index, -1 for the instruction */
-    if (k < 0) {
-        h.ls[i].ir = mosi;
-        if (mosi == 0xE8u) { /* LOAD OTR */
-            h.ls[i].otr = h.ls[i].cntr;
-            h.ls[i].loads++;
-            h.ls[i].load_cycle = done;
-            if (i == 1 && h.ls[0].loads == h.ls[1].loads) {
-                const uint64_t d = done - h.ls[0].load_cycle;
-                if (d > h.ls_skew_max) h.ls_skew_max = d;
-                h.ls_skew_sum += d;
-                h.ls_skew_n++;
-            }
-        }
-        if (mosi == 0x20u) h.ls[i].cntr = 0; /* CLR CNTR */
-        return 0;
-    }
-    if (h.ls[i].ir == 0x88u && k == 0) h.ls[i].mdr0 = mosi; /* WR MDR0 */
-    if (h.ls[i].ir == 0x90u && k == 0) h.ls[i].mdr1 = mosi; /* WR MDR1 */
-    if (h.ls[i].ir == 0x48u && k == 0) return h.ls[i].mdr0;
-    if (h.ls[i].ir == 0x50u && k == 0) return h.ls[i].mdr1;
-    if (h.ls[i].ir == 0x68u && k < 4) return (uint8_t)(h.ls[i].otr >> (24 - 8 * k)); /* MSB 1st */
-    return 0;
-}
-
-static avr_io_write_t spi_write_simavr; /* the SPI module's own SPDR write */
-
-static void spdr_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param) {
-    spi_write_simavr(avr, addr, v, param); /* SPIF cleared, SPDR kept, its 100 us armed */
-    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
-        if (t->param == param) { /* disarm it: the completion is ours */
-            avr_cycle_timer_cancel(avr, t->timer, param);
-            break;
-        }
-    }
-    static const uint8_t div[4] = {4, 16, 64, 128}; /* SPR1:0; SPI2X halves it */
-    const uint8_t *d = avr->data;
-    if (!(d[SPCR_ADDR] & 0x40u)) return; /* SPE off */
-    const avr_cycle_count_t cycles =
-        8u * (avr_cycle_count_t)(div[d[SPCR_ADDR] & 3u] >> (d[SPSR_ADDR] & 1u));
-    h.spi_miso = 0;
-    for (int i = 0; i < 2; ++i) {
-        if (h.ls[i].selected) h.spi_miso = ls_byte(i, v, avr->cycle + cycles);
-    }
-    avr_cycle_timer_register(avr, cycles, spi_done, NULL);
-}
-
-static void board_attach(void) {
-    h.spi_in = avr_io_getirq(h.avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
-    spi_write_simavr = h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c;
-    if (spi_write_simavr) h.avr->io[AVR_DATA_TO_IO(SPDR_ADDR)].w.c = spdr_write;
-    for (int i = 0; i < 2; ++i) { /* an MCU without port L (-m atmega328p) has no counters */
-        h.ls[i].selected = 0;
-        avr_irq_t *cs = avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('L'), 3 + i);
-        if (cs) avr_irq_register_notify(cs, ls_cs_hook, (void *)(intptr_t)i);
-    }
-    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_STATUS),
-                            twi_status_hook, NULL);
-    h.mpu[0].addr7 = 0x68u;
-    h.mpu[1].addr7 = 0x69u;
-    mpu_reset(&h.mpu[0], 0);
-    mpu_reset(&h.mpu[1], 1);
-    h.twi_in = avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
-                            twi_hook, NULL);
-    avr_raise_irq(avr_io_getirq(h.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0), PACK_V_MV);
-    avr_raise_irq(avr_io_getirq(h.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1), PACK_I_MV);
 }
 
 /* ---- the pty -------------------------------------------------------------------------------- */
@@ -448,13 +241,13 @@ static void print_stats(FILE *out, double sim_s, double wall_s, uint64_t slips, 
             sim_s, wall_s, wall_s > 0.0 ? sim_s / wall_s : 0.0, (unsigned long long)slips, slip_s,
             (unsigned long long)h.rx_bytes, (unsigned long long)h.rx_dropped,
             (unsigned long long)h.tx_bytes, (unsigned long long)h.tx_dropped,
-            (unsigned long long)h.twi_msgs);
+            (unsigned long long)board.twi_msgs);
     fprintf(out,
             ", \"ls7366r\": {\"loads\": [%llu, %llu], \"skew_cycles_max\": %llu, "
             "\"skew_cycles_mean\": %.1f}",
-            (unsigned long long)h.ls[0].loads, (unsigned long long)h.ls[1].loads,
-            (unsigned long long)h.ls_skew_max,
-            h.ls_skew_n ? (double)h.ls_skew_sum / (double)h.ls_skew_n : 0.0);
+            (unsigned long long)board.ls[0].loads, (unsigned long long)board.ls[1].loads,
+            (unsigned long long)board.ls_skew_max,
+            board.ls_skew_n ? (double)board.ls_skew_sum / (double)board.ls_skew_n : 0.0);
     if (h.stats_addr && ram_le(LS_VERSION, 4) == 1u && (ram_le(LS_SEQ, 4) & 1u) == 0u) {
         fprintf(out, ", \"period_cycles\": %llu, \"overruns\": %llu, \"by_mode\": {",
                 (unsigned long long)ram_le(LS_PERIOD, 4), (unsigned long long)ram_le(LS_OVERRUNS, 4));
@@ -643,7 +436,7 @@ int main(int argc, char **argv) {
     h.stats_addr = find_symbol(&fw, "rc_loop_stats");
     h.sign_addr = find_symbol(&fw, "rc_sign_store");
     if (eeprom_n > 0) eeprom_set(eeprom_n);
-    board_attach();
+    board_attach(h.avr);
 
     uint32_t flags = 0;
     avr_ioctl(h.avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
