@@ -189,22 +189,29 @@ def load_key_file(path: Path | str) -> bytes:
     return key_from_text(text, f"signing key {path}")
 
 
-def write_key_file(path: Path | str, key: bytes, overwrite: bool = False) -> None:
-    """Write ``key`` to ``path`` as 64 hex digits and a newline, created with mode 0600 (never
-    through a wider mode); an existing file is kept unless ``overwrite``."""
-    key = check_key(key)
+def write_secret_file(path: Path | str, data: bytes, what: str, overwrite: bool = False) -> None:
+    """Write ``data`` to ``path`` created with mode 0600 (never through a wider mode); an
+    existing file is kept unless ``overwrite``. ``what`` names the contents in the one-line
+    SigningKeyError raised when the file exists or cannot be written."""
     path = Path(path)
     flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
     try:
         fd = os.open(path, flags, 0o600)
     except FileExistsError:
         raise SigningKeyError(
-            f"{path} exists: pick another name, or --force to replace the key"
+            f"{path} exists: pick another name, or --force to replace the {what}"
         ) from None
     except OSError as exc:
         raise SigningKeyError(f"{path}: cannot be written: {exc.strerror}") from None
     try:
         os.fchmod(fd, 0o600)
-        os.write(fd, (key.hex() + "\n").encode("ascii"))
+        os.write(fd, data)
     finally:
         os.close(fd)
+
+
+def write_key_file(path: Path | str, key: bytes, overwrite: bool = False) -> None:
+    """Write ``key`` to ``path`` as 64 hex digits and a newline, created with mode 0600 (never
+    through a wider mode); an existing file is kept unless ``overwrite``."""
+    key = check_key(key)
+    write_secret_file(path, (key.hex() + "\n").encode("ascii"), "key", overwrite)

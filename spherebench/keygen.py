@@ -21,6 +21,7 @@ from protocol.signing import (
     load_key_file,
     timestamp_at,
     write_key_file,
+    write_secret_file,
 )
 
 EEPROM_MAGIC = b"SBK1"
@@ -110,20 +111,7 @@ def write_eeprom_file(path: Path, key: bytes, timestamp: int, overwrite: bool = 
     (it holds the key); an existing file is kept unless ``overwrite``. Returns the image's
     length in bytes. Raises SigningKeyError (one line) when the file cannot be written."""
     image = eeprom_image(key, timestamp)
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
-    try:
-        fd = os.open(path, flags, 0o600)
-    except FileExistsError:
-        raise SigningKeyError(
-            f"{path} exists: pick another name, or --force to replace the image"
-        ) from None
-    except OSError as exc:
-        raise SigningKeyError(f"{path}: cannot be written: {exc.strerror}") from None
-    try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, intel_hex(image).encode("ascii"))
-    finally:
-        os.close(fd)
+    write_secret_file(path, intel_hex(image).encode("ascii"), "image", overwrite)
     return len(image)
 
 

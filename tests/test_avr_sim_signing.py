@@ -15,10 +15,8 @@ CRCs), not with the firmware's own report of them.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -29,6 +27,7 @@ from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, ROVER_UNSIGNED_OK, M
 from protocol.signing import TIMESTAMP_UNITS_PER_S, SigningClock, load_key_file, timestamp_at
 from spherebench.cli import main
 
+from .avr_sim import run_sim
 from .test_sign_eeprom import crc8_by_division, hex_to_image
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
@@ -37,18 +36,6 @@ SAVE_INTERVAL = 10 * TIMESTAMP_UNITS_PER_S  # drv_sign_store.h SIGN_STORE_SAVE_I
 ARMED_MS = 3000  # rover time armed under the signed uplink and the stranger's disarms
 RING, SLOT, SLOTS = 64, 8, 128  # drv_sign_store.h layout
 ARM = dialect.MAV_CMD_COMPONENT_ARM_DISARM
-
-
-def _run_sim():
-    spec = importlib.util.spec_from_file_location("avr_run_sim", FIRMWARE / "avr/run_sim.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["avr_run_sim"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-run_sim = _run_sim()
 
 
 def newest_record(image: bytes) -> tuple[int, int] | None:

@@ -11,9 +11,7 @@ time_boot_ms), so a slow host that makes the simulator slip changes nothing but 
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
-import sys
 import threading
 import time
 from itertools import pairwise
@@ -26,23 +24,12 @@ from bridge.session import free_loopback_ports as free_ports
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.telemetry import DEFAULT_STREAMS, DOWN
 
+from .avr_sim import run_sim
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ROVER = "avr1"
 WAIT_S = 30.0  # generous: waits end as soon as the event is seen; no timing is asserted
-
-
-def _run_sim():
-    spec = importlib.util.spec_from_file_location("avr_run_sim", FIRMWARE / "avr/run_sim.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["avr_run_sim"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-run_sim = _run_sim()
 
 
 class Operator:
