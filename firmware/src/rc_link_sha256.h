@@ -165,7 +165,7 @@ static void rc_sha256_update(rc_sha256 *s, const void *data, uint16_t n) {
 
 /* One block into chaining words h (native words; rc_sha256_init's IV to start), for a caller
  * that pads its message itself and hashes it a block at a time (rc_link_signing_step). */
-static void rc_sha256_block_into(uint32_t h[8], const uint8_t block[64]) {
+static inline void rc_sha256_block_into(uint32_t h[8], const uint8_t block[64]) {
 #ifdef RC_SHA256_ASM
     rc_sha256_block_avr(h, block);
 #else
