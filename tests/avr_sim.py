@@ -1,9 +1,10 @@
-"""firmware/avr/run_sim.py loaded as a module for the simavr tests (it is a script in the
-firmware tree, not a package): ``from .avr_sim import run_sim``."""
+"""For the simavr tests: firmware/avr/run_sim.py loaded as a module (it is a script in the
+firmware tree, not a package), and the firmware's make targets built on demand."""
 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 
@@ -20,3 +21,13 @@ def _load():
 
 
 run_sim = _load()
+
+
+def make_firmware(*targets: str) -> None:
+    """Build ``targets`` of firmware/Makefile (paths relative to firmware/); fails the test with
+    make's output tail when the build fails."""
+    r = subprocess.run(
+        ["make", "--no-print-directory", "-C", str(FIRMWARE), *targets],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]

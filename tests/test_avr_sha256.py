@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from .avr_sim import make_firmware
+
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ELFS = {"asm": "build/avr/sha256_check.elf", "c": "build/avr/sha256_check_c.elf"}
 DIGEST = re.compile(r"D (\d+) ([0-9a-f]{64})")
@@ -37,11 +39,7 @@ def xorshift_bytes(seed: int = 0x2545F491):
 @pytest.fixture(scope="module")
 def runs() -> dict[str, str]:
     """Both check programs built and run to their end in simavr: their UART0 text."""
-    r = subprocess.run(
-        ["make", "--no-print-directory", "-C", str(FIRMWARE), *ELFS.values()],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    make_firmware(*ELFS.values())
     out = {}
     for name, elf in ELFS.items():
         p = subprocess.run(

@@ -20,6 +20,8 @@ import pytest
 
 from protocol.nrf24 import LinkConfig
 
+from .avr_sim import make_firmware
+
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ELF = "build/avr/signing_bench.elf"
 TICK_CYCLES = 160_000
@@ -36,11 +38,7 @@ TICK = re.compile(
 @pytest.fixture(scope="module")
 def bench() -> dict:
     """The bench built and run to its end: its check results and tick figures by scenario."""
-    r = subprocess.run(
-        ["make", "--no-print-directory", "-C", str(FIRMWARE), ELF],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    make_firmware(ELF)
     p = subprocess.run(
         ["simavr", "-m", "atmega2560", "-f", "16000000", str(FIRMWARE / ELF)],
         capture_output=True, text=True, timeout=300,

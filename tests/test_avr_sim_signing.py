@@ -27,7 +27,7 @@ from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, ROVER_UNSIGNED_OK, M
 from protocol.signing import TIMESTAMP_UNITS_PER_S, SigningClock, load_key_file, timestamp_at
 from spherebench.cli import main
 
-from .avr_sim import run_sim
+from .avr_sim import make_firmware, run_sim
 from .test_sign_eeprom import crc8_by_division, hex_to_image
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
@@ -121,12 +121,7 @@ def _acks(pty: Pty, since: int = 0) -> list:
 
 @pytest.fixture(scope="module")
 def build():
-    r = subprocess.run(
-        ["make", "--no-print-directory", "-C", str(FIRMWARE),
-         "build/avr/rover_core_uart0.elf", "build/host/simavr_pty"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    make_firmware("build/avr/rover_core_uart0.elf", "build/host/simavr_pty")
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from bridge.session import free_loopback_ports as free_ports
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.telemetry import DEFAULT_STREAMS, DOWN
 
-from .avr_sim import run_sim
+from .avr_sim import make_firmware, run_sim
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
@@ -70,12 +70,7 @@ class Operator:
 @pytest.fixture(scope="module")
 def field(tmp_path_factory):
     """simavr (UART0 pty) <- bridge (serial-raw endpoint, listens) <- ground station."""
-    r = subprocess.run(
-        ["make", "--no-print-directory", "-C", str(FIRMWARE),
-         "build/avr/rover_core_uart0.elf", "build/host/simavr_pty"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    make_firmware("build/avr/rover_core_uart0.elf", "build/host/simavr_pty")
     link = tmp_path_factory.mktemp("avr") / "ttyAVR"
     sim = run_sim.SimavrPty(speed=1.0, stats_period_s=0.25, link=link).start()
     (port,) = free_ports(1)
