@@ -198,7 +198,8 @@ void rc_link_signing_spend_tick(rc_link *link, uint32_t now_us);
  * a budget; the others skipped and counted), a frame due signed is packed and kept (one; the
  * next waits, due). rc_link_signing_step does one SHA-256 block of that work per call, from the
  * idle time between ticks; a check and a signature each take two calls, the held frame and
- * the kept one taking turns when both wait. */
+ * the kept one taking turns when both wait. Call it after rc_link_signing_set, which turns it
+ * off (as it resets all signing state). */
 void rc_link_signing_defer(rc_link *link, uint8_t on);
 
 /* One SHA-256 block of the deferred work (see rc_link_signing_defer) at now_us (the current
