@@ -186,12 +186,6 @@ void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint
  * every frame sent, 0 only the low-rate ones. */
 void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign_all);
 
-/* With a budget (checks_per_tick >= 1): spend what is left of tick now_us's, so nothing more
- * is hashed in it: signed frames received are held or skipped as over the budget, frames due
- * signed wait. For a platform that is short of time in this tick (avr/main.c: a SHA-256
- * signature or check is ~3 ms of the Mega's 10 ms). No effect without a budget. */
-void rc_link_signing_spend_tick(rc_link *link, uint32_t now_us);
-
 /* Deferred hashing, for a loop whose tick cannot hold a whole SHA-256 (avr/main.c: a check or
  * a signature is two ~1.5 ms blocks, the armed tick ~7 ms of the Mega's 10 ms). With on = 1,
  * rc_link_rx and rc_link_tx hash nothing: a signed frame received is held (one, ranked as over

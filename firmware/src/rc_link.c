@@ -120,14 +120,6 @@ void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign
     link->signing.sign_all = sign_all ? 1u : 0u;
 }
 
-void rc_link_signing_spend_tick(rc_link *link, uint32_t now_us) {
-    rc_link_signing *s = &link->signing;
-    if (!s->checks_per_tick) return;
-    if (s->check_tick_us != now_us) s->checks_used = 0;
-    s->check_tick_us = now_us;
-    if (s->checks_used < s->checks_per_tick) s->checks_used = s->checks_per_tick;
-}
-
 void rc_link_signing_off(rc_link *link) { memset(&link->signing, 0, sizeof link->signing); }
 
 uint64_t rc_link_signing_timestamp(rc_link *link, uint32_t now_us) {

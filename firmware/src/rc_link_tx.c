@@ -256,8 +256,7 @@ static int send_ack(rc_link *l, tx_buffer *tx) {
 uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_outputs *o,
                     uint8_t *buf, uint16_t cap, uint32_t now_us) {
     /* With a check budget, signing shares it: one signature (~3 ms on the Mega) a tick, and
-     * none in a tick that has already checked a frame (or was spent by
-     * rc_link_signing_spend_tick); the frame stays due (SIGNING.md). */
+     * none in a tick that has already checked a frame; the frame stays due (SIGNING.md). */
     const rc_link_signing *sg = &l->signing;
     const uint8_t sign_left = sg->defer ? (sg->tx_pend_len ? 0u : 1u)
                               : !sg->checks_per_tick ? 0xFFu
@@ -305,12 +304,6 @@ uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_o
     for (int k = 0; k < 2 && l->param_next < rc_link_param_count(); ++k) {
         if (!send_param(l, &tx, c, l->param_next)) break;
         l->param_next++;
-    }
-    if (!sg->defer && sign_left != 0xFFu && tx.sign_left < sign_left) {
-        /* a signature spent the tick's budget: no check after this in the same tick either
-         * (a platform that transmits before it receives, avr/main.c) */
-        l->signing.check_tick_us = now_us;
-        l->signing.checks_used = l->signing.checks_per_tick;
     }
     return tx.used;
 }

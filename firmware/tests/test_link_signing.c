@@ -389,61 +389,6 @@ static void test_a_steady_flood_never_passes_the_budget_and_ends_in_our_control_
     flood(1);
 }
 
-/* The Mega's loop order (avr/main.c): rc_tick, transmit, receive, each hash gated on the time
- * left (rc_link_signing_spend_tick). A signature sent spends the tick's budget, so our frame
- * received after it waits a tick; a spent tick signs nothing and checks nothing, and what
- * waited goes out or is checked as soon as a tick is not spent. */
-static void test_a_signature_sent_or_a_spent_tick_leaves_nothing_hashed_after_it(void **st) {
-    (void)st;
-    bench b;
-    bench_init(&b, 1);
-    signer gcs;
-    signer_init(&gcs, SV_KEY, 255, SV_TS);
-    uint8_t up[40], buf[512];
-    int found = 0;
-    for (int tick = 0; tick < 200 && !found; ++tick) {
-        rc_tick(&b.r.ctx, &b.r.in, &b.r.out);
-        const uint16_t len = rc_link_tx(&b.link, &b.r.ctx, &b.r.in, &b.r.out, buf, sizeof buf,
-                                        b.r.in.t_us);
-        if (signed_frames(buf, len)) {
-            found = 1;
-            rc_link_rx(&b.link, &b.r.ctx, up, manual_frame(&gcs, 400, up), b.r.in.t_us);
-            assert_int_equal(b.link.have_manual, 0); /* held: the signature spent the tick */
-            assert_int_equal(b.link.signing.held.used, 1);
-        }
-        b.r.in.t_us += b.r.tick_us;
-    }
-    assert_true(found);
-    rc_link_rx(&b.link, &b.r.ctx, up, 0, b.r.in.t_us); /* the next tick: checked first */
-    assert_int_equal(b.link.have_manual, 1);
-    assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
-    /* 3 s of spent ticks: nothing signed (HEARTBEAT, SYS_STATUS... are due at 1 Hz), nothing
-     * checked (ours stays held) */
-    rc_link_signing_spend_tick(&b.link, b.r.in.t_us);
-    rc_link_rx(&b.link, &b.r.ctx, up, manual_frame(&gcs, 700, up), b.r.in.t_us);
-    for (int tick = 0; tick < 300; ++tick) {
-        rc_link_signing_spend_tick(&b.link, b.r.in.t_us);
-        rc_link_rx(&b.link, &b.r.ctx, up, 0, b.r.in.t_us);
-        rc_tick(&b.r.ctx, &b.r.in, &b.r.out);
-        const uint16_t len = rc_link_tx(&b.link, &b.r.ctx, &b.r.in, &b.r.out, buf, sizeof buf,
-                                        b.r.in.t_us);
-        assert_int_equal(signed_frames(buf, len), 0);
-        b.r.in.t_us += b.r.tick_us;
-    }
-    assert_near(b.link.speed_ref, 400 * 2.5 / 1000.0, 1e-6);
-    assert_int_equal(b.link.signing.held.used, 1);
-    /* a tick with time: the held frame is checked; the next ones sign what waited */
-    rc_link_rx(&b.link, &b.r.ctx, up, 0, b.r.in.t_us);
-    assert_near(b.link.speed_ref, 700 * 2.5 / 1000.0, 1e-6);
-    int signed_after = 0;
-    for (int tick = 0; tick < 5; ++tick) {
-        b.r.in.t_us += b.r.tick_us;
-        signed_after += signed_frames(buf, rc_link_tx(&b.link, &b.r.ctx, &b.r.in, &b.r.out, buf,
-                                                      sizeof buf, b.r.in.t_us));
-    }
-    assert_true(signed_after >= 2);
-}
-
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_frames_signed_with_our_key_are_obeyed),
@@ -459,7 +404,6 @@ int main(void) {
         cmocka_unit_test(test_calls_in_the_same_tick_share_the_budget_and_one_frame_waits),
         cmocka_unit_test(test_a_command_over_the_budget_waits_before_a_manual_control),
         cmocka_unit_test(test_a_steady_flood_never_passes_the_budget_and_ends_in_our_control_or_failsafe),
-        cmocka_unit_test(test_a_signature_sent_or_a_spent_tick_leaves_nothing_hashed_after_it),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
