@@ -1,6 +1,8 @@
-"""``spherebench resim``: a mission log's recorded commands flown again in the twin.
+"""``spherebench resim``: a mission log's recorded commands flown again in the twin; and
+``spherebench mission random``: a generated closed-loop scenario (sim/mission_random.py) as TOML.
 
 spherebench resim FILE.tlog [--json] [--firmware-param NAME=VALUE ...] [--threshold NAME=RMS ...]
+spherebench mission random --seed N [--terrain flat|slope|ramp|grid] [--duration S] > m.toml
 
 Exit 0 when the new telemetry stays within the thresholds of the recorded one, 1 when it
 departs (a regression check for firmware changes), 2 with one line for a bad log or argument.
@@ -50,8 +52,40 @@ def cmd_resim(args: argparse.Namespace) -> int:
     return 0 if report["ok"] else 1
 
 
+def cmd_mission_random(args: argparse.Namespace) -> int:
+    """``spherebench mission random``: print a generated mission's TOML on stdout (load it with
+    ``spherebench sim FILE``); exit 2 with one line for a bad seed or duration."""
+    from sim.mission_random import mission_toml, random_mission
+
+    try:
+        mission = random_mission(args.seed, args.terrain, args.duration)
+    except ValueError as exc:
+        print(f"spherebench: error: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(mission_toml(mission))
+    return 0
+
+
 def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Register ``resim`` on the ``spherebench`` subcommand parser."""
+    """Register ``resim`` and ``mission random`` on the ``spherebench`` subcommand parser."""
+    from sim.mission_random import DURATION_S, TERRAIN_KINDS
+
+    m = sub.add_parser("mission", help="mission tools")
+    msub = m.add_subparsers(dest="mission", required=True)
+    mr = msub.add_parser(
+        "random", help="a random closed-loop mission (slopes, speeds, reversals, turns, stops)"
+    )
+    mr.add_argument("--seed", type=int, required=True, help="mission seed (>= 0)")
+    mr.add_argument(
+        "--terrain", choices=TERRAIN_KINDS, default=None, help="terrain (default: from the seed)"
+    )
+    mr.add_argument(
+        "--duration",
+        type=float,
+        default=DURATION_S,
+        help=f"mission length, s (default {DURATION_S:g})",
+    )
+    mr.set_defaults(func=cmd_mission_random)
     r = sub.add_parser(
         "resim", help="re-fly a mission log's recorded commands in the twin, report the departure"
     )
