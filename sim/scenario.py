@@ -94,6 +94,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "tick": "float",
         "dissipation": "bool",
         "lateral_limit_deg": "float",
+        "torsional_friction": "float",
     },
     "initial": {
         "forward_deg": "float",
@@ -300,6 +301,12 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
         src,
         "[physics] lateral_limit_deg",
         f"must be within 0..60 deg, got {ph.lateral_limit_deg}",
+    )
+    _require(
+        0.0001 <= ph.torsional_friction <= 0.25,
+        src,
+        "[physics] torsional_friction",
+        f"must be within 0.0001..0.25 m (the shell radius), got {ph.torsional_friction}",
     )
 
     ini = Initial(**{k: float(v) for k, v in t["initial"].items()})

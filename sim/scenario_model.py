@@ -87,6 +87,9 @@ class Physics:
     tick: float = 0.002  # twin tick (drive chain, battery, sensor sampling), s
     dissipation: bool = True  # False: no rolling/torsional friction, no joint damping
     lateral_limit_deg: float = 30.0  # pendulum lateral travel allowed by the main shaft, deg
+    # shell-ground torsional (drilling) friction, m: MuJoCo's condim-6 second coefficient, a
+    # torque limit of torsional_friction * N inside the elliptic cone (rover.xml's value)
+    torsional_friction: float = 0.005
 
 
 @dataclass(frozen=True)

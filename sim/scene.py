@@ -192,8 +192,16 @@ def build_scene(
 
     lim = math.radians(physics.lateral_limit_deg)
     spec.joint("pendulum_lateral").range = [-lim, lim]
-    if not physics.dissipation:
-        shell = spec.geom("shell")
+    shell = spec.geom("shell")
+    if physics.dissipation:
+        shell.friction = [shell.friction[0], physics.torsional_friction, shell.friction[2]]
+    else:
+        # No torsional or rolling rows at all (condim 3), not zeroed ones: MuJoCo raises a zero
+        # coefficient to its floor mjMINMU = 1e-5, and the noslip pass then holds those rows
+        # as if they were stuck (a 6-10 N m rolling torque in a free swing), so the shell never
+        # rolls. Sliding only, with noslip kept: the ball rolls without slip, hence without
+        # the slip losses that the soft 50 ms friction rows would dissipate without noslip.
+        shell.condim = 3
         shell.friction = [shell.friction[0], 0.0, 0.0]
         for name in ("pendulum_forward", "pendulum_lateral"):
             spec.joint(name).damping = np.zeros(3)

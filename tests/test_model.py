@@ -73,6 +73,27 @@ def test_shell_contact_has_sliding_torsional_and_rolling_friction():
 
 
 @pytest.mark.parametrize("kind", TERRAINS)
+def test_gravity_is_table_4_1_standard_gravity_in_every_scene(kind):
+    """Table 4.1's g = 9.80665 m/s^2, the same value the accelerometer models use for 1 g."""
+    from sim.sensors import G0_M_S2
+
+    assert G0_M_S2 == 9.80665
+    m = build_scene(Terrain(kind=kind), Physics()).model
+    assert list(m.opt.gravity) == [0.0, 0.0, -G0_M_S2]
+
+
+def test_without_dissipation_the_contact_has_no_torsional_or_rolling_rows():
+    """Zeroed coefficients would be raised to MuJoCo's 1e-5 floor and held by noslip (a locked
+    shell); dissipation = false drops those rows instead: condim 3, sliding only."""
+    m = build_scene(Terrain(), Physics(dissipation=False)).model
+    assert m.geom("shell").condim[0] == 3
+    assert list(m.pair_dim) == [3]
+    assert m.pair_friction[0][:2] == pytest.approx([1.0, 1.0])
+    assert m.opt.noslip_iterations >= 1  # the rows it keeps roll without slip
+    assert not m.dof_damping[m.joint("pendulum_forward").dofadr[0]]
+
+
+@pytest.mark.parametrize("kind", TERRAINS)
 def test_every_terrain_geom_meets_the_shell_through_one_explicit_pair(kind):
     from sim.scene import FRICTION_SOLREF
 

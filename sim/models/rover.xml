@@ -23,8 +23,11 @@
 <mujoco model="sphere_rover">
   <compiler angle="radian" autolimits="true"/>
   <!-- noslip iterations make the (soft) sliding, torsional and rolling friction hold without
-       creep: without them a rover at rest on a slope creeps under torques far below mu_roll N -->
-  <option timestep="0.001" integrator="implicitfast" cone="elliptic" noslip_iterations="1"/>
+       creep: without them a rover at rest on a slope creeps under torques far below mu_roll N.
+       The elliptic cone is the twin's contact law: sliding, torsion and rolling share one
+       friction budget (README "The contact law"). Gravity: table 4.1's 9.80665 m/s^2. -->
+  <option timestep="0.001" integrator="implicitfast" cone="elliptic" noslip_iterations="1"
+          gravity="0 0 -9.80665"/>
 
   <default>
     <default class="rover">
@@ -32,7 +35,9 @@
       <site group="3" size="0.01"/>
       <!-- The one place that sets shell-ground contact: priority 1 makes these parameters win
            over any terrain geom. friction = [sliding, torsional (m), rolling (m)]; the rolling
-           length 0.002 m is a rolling-resistance coefficient of 0.008 on R = 0.25 m. -->
+           length 0.002 m is a rolling-resistance coefficient of 0.008 on R = 0.25 m. The
+           torsional 0.005 m is the default of the scenario key [physics] torsional_friction,
+           which the scene builder (sim/scene.py) writes over it. -->
       <default class="shell_contact">
         <geom contype="1" conaffinity="0" group="0" condim="6" priority="1"
               friction="1.0 0.005 0.002" solref="0.004 1" solimp="0.95 0.99 0.001"/>
