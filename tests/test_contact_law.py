@@ -80,7 +80,9 @@ def test_spin_down_without_rolling_decays_at_mu_t_n_over_izz(mu_t: float) -> Non
     assert twin.warnings() == {}
 
 
-def _budget_shares(mu: np.ndarray, w: np.ndarray, normal: np.ndarray, v_slip: np.ndarray):
+def _budget_shares(
+    mu: np.ndarray, w: np.ndarray, normal: np.ndarray, v_slip: np.ndarray
+) -> tuple[float, float]:
     """Closed-form fractions of mu_t N and mu_r N the elliptic cone gives the torsional and the
     rolling torque for spin w_n = w . n, rolling w_t = w - w_n n and slip v_slip (m/s)."""
     wn = float(w @ normal)

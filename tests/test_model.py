@@ -73,7 +73,7 @@ def test_shell_contact_has_sliding_torsional_and_rolling_friction():
 
 
 @pytest.mark.parametrize("kind", TERRAINS)
-def test_gravity_is_table_4_1_standard_gravity_in_every_scene(kind):
+def test_gravity_is_table_4_1_standard_gravity_in_every_scene(kind: str) -> None:
     """Table 4.1's g = 9.80665 m/s^2, the same value the accelerometer models use for 1 g."""
     from sim.sensors import G0_M_S2
 
@@ -82,7 +82,7 @@ def test_gravity_is_table_4_1_standard_gravity_in_every_scene(kind):
     assert list(m.opt.gravity) == [0.0, 0.0, -G0_M_S2]
 
 
-def test_without_dissipation_the_contact_has_no_torsional_or_rolling_rows():
+def test_without_dissipation_the_contact_has_no_torsional_or_rolling_rows() -> None:
     """Zeroed coefficients would be raised to MuJoCo's 1e-5 floor and held by noslip (a locked
     shell); dissipation = false drops those rows instead: condim 3, sliding only."""
     m = build_scene(Terrain(), Physics(dissipation=False)).model
