@@ -2,12 +2,23 @@
 
 Pure logic: values and ``now`` in, values out; no MuJoCo, no Zenoh, no wall clock.
 
-Model (the same first-order Thevenin structure as the twin's ``sim.battery``, but with the
-estimator's own parameters, which differ from the truth)::
+Model (a first-order Thevenin equivalent circuit with the estimator's own parameters: it never
+reads the twin; this package does not import ``sim``)::
 
     V = OCV(SoC) - I R0 - v_rc,    dv_rc/dt = (I R1 - v_rc) / (R1 C1),    dSoC/dt = -I / (3600 C)
 
-with ``I`` in A (+ = discharge), ``V`` in V, ``C`` in Ah. The EKF state is ``[SoC, v_rc]``;
+with ``I`` in A (+ = discharge), ``V`` in V, ``C`` in Ah. Where the parameters come from
+(what a user knows):
+
+* :meth:`EstimatorParams.datasheet` (the default, also :meth:`EstimatorParams.from_pack`): the
+  label facts of :mod:`estimator.cell_chemistry` (8S2P, 5 Ah per string), the published OCV
+  curve of the chemistry named there (Chen et al. 2020, LG M50 NMC/graphite, 25 degC) and
+  typical cell resistances;
+* :meth:`EstimatorParams.from_fit`: the pack's own OCV curve, capacity, R0 and RC pair fitted
+  from a pulse-rest discharge log the user recorded
+  (:func:`estimator.battery_calibration.fit_ocv_log`).
+
+The EKF state is ``[SoC, v_rc]``;
 the measurement is the pack voltage. The current is an input (measured, so its noise enters the
 process noise).
 
@@ -39,13 +50,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from estimator import cell_chemistry as chem
 from estimator import energy
 from estimator.battery_capacity import CapacityLearner, CapacityParams
-from sim.battery import PackParams
+
+if TYPE_CHECKING:
+    from estimator.battery_calibration import OcvFit
 
 _S_PER_H = 3600.0
 REBOOT_JUMP_S = 1.0
@@ -107,24 +121,71 @@ class EstimatorParams:
             raise ValueError("ocv_v must increase strictly (it is inverted at start-up)")
 
     @classmethod
-    def from_pack(
+    def datasheet(
         cls,
-        pack: PackParams | None = None,
+        pack: PackLabel | None = None,
         capacity_factor: float = 1.0,
         r0_factor: float = 1.0,
-        **kw: float,
+        **kw: Any,
     ) -> EstimatorParams:
-        """Parameters from a pack description with the capacity and R0 scaled by the given
-        factors (e.g. 0.95 / 1.2: the estimator's model is off from the truth)."""
+        """The datasheet model: from ``pack`` only its label facts (``cells_series``,
+        ``strings_parallel``, ``cell_capacity_ah``; default :class:`cell_chemistry.PackSpec`),
+        the published OCV curve and typical cell resistances of :mod:`estimator.cell_chemistry`;
+        capacity and R0 scaled by the given factors (a prior off by that much)."""
+        p = pack or chem.PackSpec()
+        n, m = p.cells_series, p.strings_parallel
+        socs, volts = chem.published_ocv_table(chem.PackSpec(n, m, p.cell_capacity_ah))
         return cls(
-            capacity_ah=(pack := pack or PackParams()).capacity_ah * capacity_factor,
-            r0_ohm=pack.r0_ohm * r0_factor,
-            r1_ohm=pack.r1_ohm,
-            c1_f=pack.c1_f,
-            ocv_soc=tuple(pack.ocv_soc),
-            ocv_v=tuple(v * pack.cells_series for v in pack.ocv_cell_v),
-            **kw,  # type: ignore[arg-type]
+            capacity_ah=p.cell_capacity_ah * m * capacity_factor,
+            r0_ohm=chem.CELL_R0_OHM * n / m * r0_factor,
+            r1_ohm=chem.CELL_R1_OHM * n / m,
+            c1_f=chem.CELL_C1_F * m / n,
+            ocv_soc=socs,
+            ocv_v=volts,
+            **kw,
         )
+
+    @classmethod
+    def from_pack(
+        cls,
+        pack: PackLabel | None = None,
+        capacity_factor: float = 1.0,
+        r0_factor: float = 1.0,
+        **kw: Any,
+    ) -> EstimatorParams:
+        """:meth:`datasheet` (the name kept for its callers): a pack object gives its label
+        facts only, never its OCV table or resistances."""
+        return cls.datasheet(pack, capacity_factor, r0_factor, **kw)
+
+    @classmethod
+    def from_fit(
+        cls, fit: OcvFit, capacity_factor: float = 1.0, r0_factor: float = 1.0, **kw: Any
+    ) -> EstimatorParams:
+        """The pack's own model from a pulse-rest log fit
+        (:func:`estimator.battery_calibration.fit_ocv_log`): its OCV table, capacity and R0
+        (x ``capacity_factor`` / ``r0_factor``, e.g. for ageing since the test), R1 and C1."""
+        return cls(
+            capacity_ah=fit.capacity_ah * capacity_factor,
+            r0_ohm=fit.r0_ohm * r0_factor,
+            r1_ohm=fit.r1_ohm,
+            c1_f=fit.c1_f,
+            ocv_soc=fit.ocv_soc,
+            ocv_v=fit.ocv_v,
+            **kw,
+        )
+
+
+class PackLabel(Protocol):
+    """The label facts of a pack: counts and capacity per string (Ah)."""
+
+    @property
+    def cells_series(self) -> int: ...
+
+    @property
+    def strings_parallel(self) -> int: ...
+
+    @property
+    def cell_capacity_ah(self) -> float: ...
 
 
 class Debounce:

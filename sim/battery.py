@@ -14,16 +14,36 @@ C and capacity (so tau is the same for cell and pack).
 
 SoC is clamped to [0, 1]; the OCV table is interpolated linearly and held at its end values
 (no extrapolation). The model does not limit current: the cut-off belongs to the BMS model.
+
+The label facts (cell count, strings, nominal capacity) come from
+:mod:`estimator.cell_chemistry`, which the ground station's estimator reads too; the OCV table,
+R0, R1 and C1 here are the twin's own truth, which no estimator may read.
+
+Unit-to-unit variation (:func:`unit_variation`): a real pack differs from its type. Drawn from
+the scenario seed, uniform: every cell's OCV curve offset by up to +-20 mV (one offset per unit,
+the worst case for an estimator: it does not average out over the 16 cells), capacity +-5 %,
+R0 +-20 %. The twin applies it to the thesis pack unless the scenario says
+``[battery] unit_variation = false`` (closed-form tests).
 """
 
 from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 
+import numpy as np
+
+from estimator import cell_chemistry as chem
+
 _SECONDS_PER_HOUR = 3600.0
+OCV_OFFSET_MAX_V = 0.020
+"""Unit variation: per-cell OCV offset bound (V, uniform +-)."""
+CAPACITY_VARIATION = 0.05
+"""Unit variation: capacity bound (fraction, uniform +-)."""
+R0_VARIATION = 0.20
+"""Unit variation: R0 bound (fraction, uniform +-)."""
 
 
 @dataclass(frozen=True)
@@ -32,12 +52,13 @@ class PackParams:
 
     Fields: ``cells_series`` / ``strings_parallel`` (counts), ``cell_capacity_ah`` (Ah),
     ``cell_r0_ohm`` / ``cell_r1_ohm`` (ohm), ``cell_c1_f`` (F), ``ocv_soc`` (SoC, 0..1,
-    strictly increasing from 0 to 1) and ``ocv_cell_v`` (V per cell, non-decreasing).
+    strictly increasing from 0 to 1), ``ocv_cell_v`` (V per cell, non-decreasing) and
+    ``ocv_offset_cell_v`` (V per cell added to the whole table: this unit's offset).
     """
 
-    cells_series: int = 8
-    strings_parallel: int = 2
-    cell_capacity_ah: float = 5.0
+    cells_series: int = chem.CELLS_SERIES
+    strings_parallel: int = chem.STRINGS_PARALLEL
+    cell_capacity_ah: float = chem.CELL_CAPACITY_AH
     cell_r0_ohm: float = 0.020
     cell_r1_ohm: float = 0.015
     cell_c1_f: float = 2000.0
@@ -58,6 +79,7 @@ class PackParams:
     ocv_cell_v: tuple[float, ...] = (
         3.20, 3.45, 3.55, 3.64, 3.70, 3.75, 3.80, 3.87, 3.95, 4.03, 4.10, 4.19,
     )  # fmt: skip
+    ocv_offset_cell_v: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the field and the fix."""
@@ -90,6 +112,11 @@ class PackParams:
             b < a for a, b in pairwise(volts)
         ):
             raise ValueError("ocv_cell_v must be positive and non-decreasing, got " + repr(volts))
+        if not (math.isfinite(self.ocv_offset_cell_v) and abs(self.ocv_offset_cell_v) < 0.5):
+            raise ValueError(
+                "ocv_offset_cell_v must be finite and within +-0.5 V, got "
+                + repr(self.ocv_offset_cell_v)
+            )
 
     @property
     def capacity_ah(self) -> float:
@@ -112,6 +139,19 @@ class PackParams:
         return self.cell_c1_f * self.strings_parallel / self.cells_series
 
 
+def unit_variation(params: PackParams, seed: int) -> PackParams:
+    """``params`` as one unit drawn from seed ``seed`` (module docstring): OCV offset uniform
+    within +-OCV_OFFSET_MAX_V (V per cell), capacity x (1 +- CAPACITY_VARIATION), R0 x (1 +-
+    R0_VARIATION). Deterministic in the seed; independent of every other seeded stream."""
+    u = np.random.default_rng([int(seed), 0xBA77]).uniform(-1.0, 1.0, size=3)
+    return replace(
+        params,
+        ocv_offset_cell_v=params.ocv_offset_cell_v + float(u[0]) * OCV_OFFSET_MAX_V,
+        cell_capacity_ah=params.cell_capacity_ah * (1.0 + float(u[1]) * CAPACITY_VARIATION),
+        cell_r0_ohm=params.cell_r0_ohm * (1.0 + float(u[2]) * R0_VARIATION),
+    )
+
+
 class BatteryPack:
     """Stateful pack truth model: SoC (0..1), RC-pair voltage (V) and last terminal voltage (V).
 
@@ -131,7 +171,9 @@ class BatteryPack:
         self._tau = params.r1_ohm * params.c1_f
         self._soc_per_amp_second = 1.0 / (_SECONDS_PER_HOUR * params.capacity_ah)
         self._socs = params.ocv_soc
-        self._volts = tuple(v * params.cells_series for v in params.ocv_cell_v)
+        self._volts = tuple(
+            (v + params.ocv_offset_cell_v) * params.cells_series for v in params.ocv_cell_v
+        )
         self._slopes = tuple(
             (v1 - v0) / (s1 - s0)
             for (s0, v0), (s1, v1) in pairwise(zip(self._socs, self._volts, strict=True))

@@ -19,6 +19,7 @@ from sim.scenario_model import (  # noqa: F401  re-exported: the scenario's publ
     RADIO_MODELS,
     RAMP_SLOPE_DEG,
     TERRAINS,
+    Battery,
     Drive,
     Firmware,
     Initial,
@@ -103,6 +104,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "release_s": "float",
     },
     "sensors": {"noise": "bool"},
+    "battery": {"unit_variation": "bool"},
     "firmware": {"tick": "float", "params": "floats", "signing_key_file": "str"},
     "radio": {
         "model": "str",
@@ -351,6 +353,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
         physics=ph,
         initial=ini,
         sensors=Sensors(**t["sensors"]),
+        battery=Battery(**t["battery"]),
         firmware=fw,
         radio=_radio(t["radio"], src),
     )

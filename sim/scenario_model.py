@@ -109,6 +109,15 @@ class Sensors:
     noise: bool = True  # False: ideal sensors (no noise, bias, drift or scale error)
 
 
+@dataclass(frozen=True)
+class Battery:
+    """The twin's pack options (sim.battery)."""
+
+    # True: the thesis pack as one unit drawn from the seed (OCV offset, capacity, R0:
+    # sim.battery.unit_variation); False: the type's exact values (closed-form tests)
+    unit_variation: bool = True
+
+
 RADIO_MODELS = ("nrf24", "ideal")
 
 
@@ -149,6 +158,7 @@ class Scenario:
     physics: Physics = field(default_factory=Physics)
     initial: Initial = field(default_factory=Initial)
     sensors: Sensors = field(default_factory=Sensors)
+    battery: Battery = field(default_factory=Battery)
     firmware: Firmware = field(default_factory=Firmware)
     radio: Radio = field(default_factory=Radio)
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.battery import BatteryPack, PackParams
+from sim.battery import BatteryPack, PackParams, unit_variation
 from sim.drive import DriveParams
 from sim.native_drive import DriveChainDivergedError, NativeDriveChain, NativeDriveNotBuiltError
 from sim.scenario import Scenario, ScenarioError
@@ -121,7 +121,9 @@ class Twin:
     ``imu`` and ``adc`` override the sensor specs (default: 250 Hz IMUs, 50 Hz ADC); their rates
     must divide the tick rate, so e.g. a 10 ms tick needs an IMU rate of 100 Hz or 50 Hz.
     ``record_sensors = False`` stops the batch recording (``drain_sensors``): for a consumer that
-    samples the same sensor models live, one instant at a time (``sim.sensor_stream``)."""
+    samples the same sensor models live, one instant at a time (``sim.sensor_stream``).
+    ``pack`` is the exact unit to fly; None: the thesis pack, varied per the scenario seed
+    unless ``[battery] unit_variation = false`` (``sim.battery.unit_variation``)."""
 
     def __init__(
         self,
@@ -151,7 +153,11 @@ class Twin:
         self._advance = self.drive_chain.advance
         self._dc_out = self.drive_chain.out
         self._dc_st = (self.drivers[0].raw_state, self.drivers[1].raw_state)
-        self.battery = BatteryPack(pack or PackParams(), soc=scenario.initial.soc)
+        if pack is None:  # the thesis pack as one unit of the seed, unless the scenario says not
+            pack = PackParams()
+            if scenario.battery.unit_variation:
+                pack = unit_variation(pack, scenario.seed)
+        self.battery = BatteryPack(pack, soc=scenario.initial.soc)
         try:
             self.sensors = SensorSuite(
                 scenario.seed, self.tick_s, noise=scenario.sensors.noise, imu=imu, adc=adc

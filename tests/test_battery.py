@@ -176,3 +176,34 @@ def test_bad_initial_soc_and_negative_dt_raise_value_error() -> None:
         BatteryPack(soc=1.2)
     with pytest.raises(ValueError, match="dt"):
         BatteryPack().step(1.0, -0.1)
+
+
+def test_unit_variation_is_seeded_within_its_bounds_and_off_by_default() -> None:
+    from dataclasses import replace
+
+    from sim.battery import unit_variation
+
+    assert P.ocv_offset_cell_v == 0.0  # the type itself: no variation
+    units = [unit_variation(P, seed) for seed in range(200)]
+    assert unit_variation(P, 7) == unit_variation(P, 7)  # deterministic in the seed
+    offsets = [u.ocv_offset_cell_v for u in units]
+    caps = [u.cell_capacity_ah / P.cell_capacity_ah - 1.0 for u in units]
+    r0s = [u.cell_r0_ohm / P.cell_r0_ohm - 1.0 for u in units]
+    for xs, bound in ((offsets, 0.020), (caps, 0.05), (r0s, 0.20)):
+        assert max(abs(x) for x in xs) <= bound
+        assert max(xs) > 0.8 * bound and min(xs) < -0.8 * bound  # the whole range is drawn
+    u = units[3]
+    assert replace(u, ocv_offset_cell_v=0.0, cell_capacity_ah=5.0, cell_r0_ohm=0.02) == P
+    pack = BatteryPack(u, soc=0.5)
+    assert pack.ocv() == pytest.approx(table_ocv(P, 0.5) + 8 * u.ocv_offset_cell_v, rel=1e-12)
+
+
+def test_scenario_battery_table_turns_the_twins_unit_variation_off() -> None:
+    from sim.scenario import parse_scenario
+    from sim.twin import Twin
+
+    base = {"duration": 1.0, "seed": 5}
+    varied = Twin(parse_scenario(base)).battery.params
+    exact = Twin(parse_scenario({**base, "battery": {"unit_variation": False}})).battery.params
+    assert exact == P
+    assert varied != P and varied.ocv_offset_cell_v != 0.0

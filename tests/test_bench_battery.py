@@ -15,6 +15,7 @@ from sim.battery import PackParams
 from sim.scenario import Scenario, load_scenario
 from spherebench.bench_battery import (
     TARGET_REMAINING_ERROR_MIN,
+    TARGET_REMAINING_ERROR_PCT_LIGHT,
     TARGET_SOC_ERROR_PCT,
     VOLTMETER_ACCURACY,
     VOLTMETER_DIGIT_V,
@@ -64,7 +65,7 @@ def test_short_mission_meets_the_issue_targets(report: dict[str, Any]) -> None:
 def test_remaining_truth_is_the_time_to_empty_at_the_same_current(report: dict[str, Any]) -> None:
     rem = report["remaining_at_50pct"]
     assert rem["soc_true"] == pytest.approx(0.5, abs=1e-4)
-    full_min = PACK.capacity_ah * 60.0  # A min of the whole pack
+    full_min = report["unit"]["capacity_ah"] * 60.0  # A min of this unit's whole pack
     assert rem["nominal_true_min"] == pytest.approx(0.5 * full_min / nominal_current_a(), rel=3e-4)
     assert rem["present_true_min"] == pytest.approx(0.5 * full_min / rem["draw_a"], rel=3e-4)
     assert report["remaining_error_min_at_50pct"] == pytest.approx(
@@ -73,6 +74,41 @@ def test_remaining_truth_is_the_time_to_empty_at_the_same_current(report: dict[s
     assert report["remaining_error_min_at_50pct_present_draw"] == pytest.approx(
         abs(rem["present_est_min"] - rem["present_true_min"])
     )
+
+
+def test_the_unit_varies_and_the_pulse_test_measures_it(report: dict[str, Any]) -> None:
+    u, m = report["unit"], report["ocv_model"]
+    assert abs(u["ocv_offset_cell_v"]) <= 0.020
+    assert abs(u["capacity_ah"] / PACK.capacity_ah - 1.0) <= 0.05
+    assert abs(u["r0_ohm"] / PACK.r0_ohm - 1.0) <= 0.20
+    assert m["capacity_ah"] == pytest.approx(u["capacity_ah"], rel=0.01)
+    assert report["soc_error_max_pct_published_curve"] is not None
+
+
+def _heavy_short() -> Scenario:
+    sc = load_scenario("battery_mission_heavy")
+    return dataclasses.replace(
+        sc, duration=150.0, initial=dataclasses.replace(sc.initial, soc=0.5025)
+    )
+
+
+@pytest.mark.parametrize("seed", [101, 977])
+def test_soc_and_heavy_targets_on_seeds_nobody_tuned_on(seed: int) -> None:
+    """Light (short) and heavy (short) missions on other units: the report's ``heavy``."""
+    light = dataclasses.replace(_short(), seed=seed, duration=100.0)
+    r = bench_battery(light, heavy=dataclasses.replace(_heavy_short(), seed=seed + 1))
+    h = r["heavy"]
+    assert r["unit"] != h["unit"]  # another seed, another unit
+    for x in (r, h):
+        assert x["soc_error_max_pct"] <= TARGET_SOC_ERROR_PCT
+    assert h["mean_current_a"] > r["mean_current_a"]
+    assert r["remaining_error_pct_at_50pct_present_draw"] <= TARGET_REMAINING_ERROR_PCT_LIGHT
+    assert h["remaining_error_min_at_50pct_present_draw"] <= TARGET_REMAINING_ERROR_MIN
+    assert (
+        r["heavy_remaining_error_min_at_50pct_present_draw"]
+        == (h["remaining_error_min_at_50pct_present_draw"])
+    )
+    assert "heavy_remaining_error_min_at_50pct_present_draw" in r["targets"]
 
 
 def test_simulated_calibration_is_as_good_as_the_voltmeter(report: dict[str, Any]) -> None:

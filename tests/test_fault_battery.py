@@ -4,8 +4,9 @@ the downlink) fire low then critical, each a debounce after its level was crosse
 firmware's own low-voltage limit stops and disarms the rover before the pack's cut-off.
 
 The pack is small (0.35 Ah, ``cell_capacity_ah = 0.175``) so that the run-down takes 6 minutes
-of simulated time; its voltages are the real pack's (OCV per cell, R0, RC pair), and the
-estimator is given that pack, as a ground station would be."""
+of simulated time; its voltages are the real pack's (OCV per cell, R0, RC pair). The estimator
+is given what the team would have: the fit of that pack's pulse-rest OCV test
+(estimator.battery_calibration.fit_ocv_log, the test at C/2 with a precise logger)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from estimator.battery import BatteryEstimator, EstimatorParams
+from estimator.battery_calibration import fit_ocv_log
 from groundstation.station import GroundStation, StationParts
 from sim.battery import PackParams
 from sim.firmware import default_params
@@ -25,6 +27,7 @@ from sim.scenario import load_scenario
 from sim.sensors import ImuSpec
 from sim.sil import GroundLink
 from sim.twin import Twin
+from spherebench.bench_battery import simulated_ocv_test
 
 PACK = PackParams(cell_capacity_ah=0.175)
 CUTOFF_V = PACK.cells_series * PACK.ocv_cell_v[0]
@@ -69,7 +72,8 @@ class StationTap:
 def run() -> tuple[RunResult, StationTap, RecordingEstimator]:
     sc = load_scenario("fault_battery_rundown")
     twin = Twin(sc, imu=ImuSpec(rate_hz=1.0 / sc.firmware.tick), record_sensors=False, pack=PACK)
-    est = RecordingEstimator(EstimatorParams.from_pack(PACK))
+    fit = fit_ocv_log(*simulated_ocv_test(PACK), rest_current_a=0.02)  # C/2 = 0.175 A pulses
+    est = RecordingEstimator(EstimatorParams.from_fit(fit))
     taps: list[StationTap] = []
 
     def wrap(op: GroundLink) -> GroundLink:
@@ -166,7 +170,7 @@ def test_firmware_stops_on_its_low_voltage_limit_before_the_cut_off(
     k = int(np.searchsorted(tr["t"], stop["t_s"]))
     assert tr["fw_pack_v"][k] < figures["firmware_pack_low_v"]
     # stopped (still) and disarmed, before the pack reached its cut-off
-    after = tr["t"] >= disarmed["t_s"]
+    after = tr["t"] > disarmed["t_s"]  # the row at the disarm tick was sampled before it
     assert np.abs(tr["speed"][after]).max() < 0.05
     assert (tr["fw_mode"][after] == 1).all()
     assert figures["min_voltage_before_disarm_v"] > CUTOFF_V
