@@ -63,6 +63,8 @@ from estimator.pendulum_inputs import (
     ImuSample,
     PendulumEstimate,
     angles_from_box,
+    box_from_up,
+    rot_x,
 )
 
 SHELL_RADIUS_M = 0.25  # thesis table 4.1
@@ -73,6 +75,7 @@ R_PEND_IMU_M = (0.0, 0.02, -0.12)  # pendulum IMU from the shell centre, pendulu
 BD, BP, QL, QLD = 9, 12, 15, 16
 N_STATES = 17
 _JAC_EPS = 1e-6
+RESET_AFTER = 50  # accelerometer samples in a row beyond the gate before a restart (1 s)
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,8 @@ class KalmanParams:
     acc_pend_sigma_mps2: float = 0.7
     encoder_sigma_rad: float = 1e-4
     gate_sigma: float = 6.0
+    bias_sigma_rps: float = 0.005
+    acc_adapt: float = 1.0
 
 
 def _transition(dt: float) -> np.ndarray:
@@ -194,11 +199,14 @@ class PendulumKalman(FilterBase):
         p = self.params
         ekf = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=6)
         ekf.x = np.zeros((N_STATES, 1))
-        ekf.P = np.diag(
+        self._p0 = np.diag(
             [0.02**2, 0.05**2, 1.0, 0.02**2, 0.05**2, 0.05**2, 1.0, 0.2**2, 1.0]
-            + [0.005**2] * 6
+            + [self.params.bias_sigma_rps**2] * 6
             + [0.01**2, 0.05**2]
         )
+        ekf.P = self._p0.copy()
+        self.resets = 0
+        self._bad = 0
         self.ekf = ekf
         g2, ab, ap = p.gyro_sigma_rps**2, p.acc_box_sigma_mps2**2, p.acc_pend_sigma_mps2**2
         self._r_box = np.diag([g2] * 3 + [ab] * 3)
@@ -223,7 +231,26 @@ class PendulumKalman(FilterBase):
             self.t_s = t_s
         return True
 
+    def _start(self, s: ImuSample, pendulum: bool) -> None:
+        """First sample after the boot calibration: the box's tilt from this sample's specific
+        force (the pendulum IMU's turned into the box by the encoders' lateral joint angle), and
+        gyro-bias uncertainties as wide as each axis's spread over the calibration window (a
+        rover that moved while calibrating leaves its mean swing rate in the offset)."""
+        ekf = self.ekf
+        up = rot_x(self.lateral_joint_rad) @ s.acc_mps2 if pendulum else s.acc_mps2
+        pitch, roll = box_from_up(up)
+        ekf.x[TH, 0], ekf.x[PH, 0] = pitch, roll
+        still = self.cal_differential.still and self.cal_pendulum.still
+        ekf.P[TH, TH] = ekf.P[PH, PH] = (0.02 if still else 0.1) ** 2
+        for b, cal in ((BD, self.cal_differential), (BP, self.cal_pendulum)):
+            spread = cal.gyro_std_rps if cal.gyro_std_rps is not None else np.zeros(3)
+            for k in range(3):
+                sig = self.params.bias_sigma_rps if cal.still else max(0.05, 0.2 * spread[k])
+                ekf.P[b + k, b + k] = float(sig) ** 2
+
     def _imu(self, s: ImuSample, pendulum: bool) -> None:
+        if self.t_s is None:
+            self._start(s, pendulum)
         if not self._advance(s.t_s):
             return
         ekf = self.ekf
@@ -231,20 +258,47 @@ class PendulumKalman(FilterBase):
         h, jac = _jacobian(x, pendulum)
         z = np.concatenate([s.gyro_rps, s.acc_mps2])
         r = self._r_pend if pendulum else self._r_box
-        # gate the accelerometer on its normalised innovation (bumps, contact chatter)
+        # adaptive accelerometer noise: |f| away from g means accelerations the model may miss
+        # (bumps, contact chatter, a tumble); a large normalised innovation scales R up so the
+        # sample still counts, less (a soft gate: a hard one locks out after a big error)
+        r = r.copy()
+        dep = abs(float(np.linalg.norm(s.acc_mps2)) - G0_MPS2)
+        r[3:, 3:] *= 1.0 + (self.params.acc_adapt * dep) ** 2
         s_mat = jac @ ekf.P @ jac.T + r
         nu = z - h
-        d2 = nu[3:] @ np.linalg.solve(s_mat[3:, 3:], nu[3:])
-        keep = slice(None) if d2 <= 3 * self.params.gate_sigma**2 else slice(0, 3)
-        if keep != slice(None):
+        d2 = float(nu[3:] @ np.linalg.solve(s_mat[3:, 3:], nu[3:]))
+        limit = 3 * self.params.gate_sigma**2
+        if d2 > limit:
             self.gated += 1
-        hk, jk, rk = h[keep], jac[keep], r[keep, keep]
-        ekf.update(
-            z[keep].reshape(-1, 1),
-            lambda _x, j=jk: j,
-            lambda _x, hv=hk: hv.reshape(-1, 1),
-            R=rk,
-        )
+            self._bad += 1
+            r[3:, 3:] *= d2 / limit
+        else:
+            self._bad = 0
+        try:
+            ekf.update(z.reshape(-1, 1), lambda _x: jac, lambda _x: h.reshape(-1, 1), R=r)
+        except np.linalg.LinAlgError:
+            self._bad = RESET_AFTER
+        if self._bad >= RESET_AFTER or not np.all(np.isfinite(ekf.x)):
+            self._reset(s, pendulum)
+
+    def _reset(self, s: ImuSample, pendulum: bool) -> None:
+        """Lost lock (RESET_AFTER accelerometer samples in a row far outside their expected
+        spread, e.g. through a tumble, or a numerical failure): restart the attitude from this
+        sample's specific force with the start-up uncertainties, keep the gyro biases."""
+        ekf, keep = self.ekf, slice(BD, BD + 6)
+        bias = ekf.x[keep, 0].copy() if np.all(np.isfinite(ekf.x[keep])) else np.zeros(6)
+        p_bias = ekf.P[keep, keep].copy()
+        ekf.x = np.zeros((N_STATES, 1))
+        ekf.x[keep, 0] = bias
+        ekf.x[QL, 0] = self.lateral_joint_rad
+        ekf.P = self._p0.copy()
+        if np.all(np.isfinite(p_bias)):
+            ekf.P[keep, keep] = p_bias
+        up = rot_x(self.lateral_joint_rad) @ s.acc_mps2 if pendulum else s.acc_mps2
+        ekf.x[TH, 0], ekf.x[PH, 0] = box_from_up(up)
+        ekf.P[TH, TH] = ekf.P[PH, PH] = 0.2**2
+        self._bad = 0
+        self.resets += 1
 
     def _pendulum(self, s: ImuSample) -> None:
         self._imu(s, pendulum=True)

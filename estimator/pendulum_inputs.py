@@ -128,6 +128,7 @@ class BootCalibration:
     _t0: float | None = None
     gyro_bias_rps: np.ndarray | None = None
     acc_bias_mps2: np.ndarray | None = None
+    gyro_std_rps: np.ndarray | None = None  # per-axis spread over the window, rad/s
 
     @property
     def done(self) -> bool:
@@ -148,12 +149,21 @@ class BootCalibration:
             return False
         if self._gyro and (not self.late or self._at_rest()):
             self.gyro_bias_rps = np.mean(self._gyro, axis=0)
+            self.gyro_std_rps = np.std(self._gyro, axis=0)
             self.acc_bias_mps2 = np.mean(self._acc, axis=0) - np.array([0.0, 0.0, G0_MPS2])
             self._acc, self._gyro = [], []
             return True
         self.late = True  # moving (or nothing in the boot window): wait for a still window
         self._t0, self._acc, self._gyro = s.t_s, [s.acc_mps2], [s.gyro_rps]
         return False
+
+    @property
+    def still(self) -> bool:
+        """True when the window's samples show the rover at rest (every gyro axis steady within
+        REST_GYRO_STD_RPS): the offsets are then trustworthy. False for a boot window in which
+        the rover moved (no hand on a slope: it rolls and the pendulum swings), whose mean gyro
+        reading holds the mean swing rate as well as the offset."""
+        return self.gyro_std_rps is not None and bool(np.all(self.gyro_std_rps < REST_GYRO_STD_RPS))
 
     def _at_rest(self) -> bool:
         gyro_std = np.std(self._gyro, axis=0)

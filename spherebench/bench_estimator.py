@@ -56,6 +56,7 @@ EVAL_START_S = 1.5
 TARGET_RMS_DEG = 0.5
 TARGET_MAX_DEG = 1.5
 TARGET_BASELINE_RATIO = 0.5
+FIRMWARE_TARGET_RMS_DEG = 1.5  # issue 13: the firmware's own forward estimate, worst RMS
 BASELINES = ("madgwick", "mahony", "complementary")
 
 FILTERS: dict[str, Callable[[], PendulumFilter]] = {
@@ -98,6 +99,7 @@ class Capture:
     forward_rad: np.ndarray
     lateral_rad: np.ndarray
     frames: dict[str, int]
+    fw_forward_rad: np.ndarray | None = None
 
 
 class _FirmwareEcho:
@@ -146,7 +148,13 @@ def capture(scenario: Scenario, progress: Callable[[float], None] | None = None)
         np.radians(tr["forward_deg"]),
         np.radians(tr["lateral_deg"]),
         dict(sorted(frames.items())),
+        np.radians(tr["fw_forward_deg"]) if "fw_forward_deg" in tr else None,
     )
+
+
+def _wrap(a: float) -> float:
+    """An angle difference (rad) wrapped into [-pi, pi) (a tumbling rover's angles wrap)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def errors(
@@ -170,8 +178,8 @@ def errors(
             el.append(math.pi)
             continue
         fwd, lat = (e.forward_rad, e.lateral_rad) if isinstance(e, PendulumEstimate) else e
-        ef.append(fwd - cap.forward_rad[k])
-        el.append(lat - cap.lateral_rad[k])
+        ef.append(_wrap(fwd - cap.forward_rad[k]))
+        el.append(_wrap(lat - cap.lateral_rad[k]))
     return np.asarray(ef), np.asarray(el)
 
 
@@ -292,9 +300,151 @@ def format_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _mission_stats(ef: np.ndarray, el: np.ndarray | None = None) -> dict[str, float]:
+    """One mission's RMS and max error (deg) over both angles pooled (forward only when ``el``
+    is None)."""
+    both = np.degrees(ef if el is None else np.concatenate([ef, el]))
+    return {"rms_deg": float(np.sqrt(np.mean(both**2))), "max_deg": float(np.max(np.abs(both)))}
+
+
+def random_mission_run(seed: int, terrain: str | None = None) -> dict[str, Any]:
+    """Fly generated mission ``seed`` (sim/mission_random.py) and score every filter and the
+    firmware's own forward estimate (trace ``fw_forward_deg`` against ``forward_deg``) on it:
+    seed, terrain, steepest-slope description, per-name ``rms_deg`` / ``max_deg`` (deg)."""
+    from sim.mission_random import random_mission
+    from sim.scenario import parse_scenario
+
+    m = random_mission(seed, terrain)
+    cap = capture(parse_scenario(m, src=m["name"]))
+    out: dict[str, Any] = {"seed": seed, "terrain": m["terrain"]["kind"], "name": m["name"]}
+    for name, make in FILTERS.items():
+        out[name] = _mission_stats(*errors(make(), cap))
+    if cap.fw_forward_rad is None:
+        raise ValueError("bench estimator: the closed-loop trace has no fw_forward_deg")
+    keep = cap.t_s >= EVAL_START_S - 1e-9
+    d = cap.fw_forward_rad[keep] - cap.forward_rad[keep]
+    out["firmware_onboard"] = _mission_stats((d + math.pi) % (2.0 * math.pi) - math.pi)
+    out["imu_frames"] = cap.frames.get("SB_IMU_DIFFERENTIAL", 0)
+    out["duration_s"] = cap.scenario.duration
+    return out
+
+
+def _spread(runs: list[dict[str, Any]], name: str) -> dict[str, float]:
+    """Worst (``rms_deg``, ``max_deg``), median and p95 of one name's per-mission figures."""
+    out: dict[str, float] = {}
+    for key in ("rms_deg", "max_deg"):
+        v = np.array([r[name][key] for r in runs])
+        out[key] = float(np.max(v))
+        out[f"{key}_median"] = float(np.median(v))
+        out[f"{key}_p95"] = float(np.percentile(v, 95))
+    out["worst_seed"] = int(runs[int(np.argmax([r[name]["rms_deg"] for r in runs]))]["seed"])
+    return out
+
+
+def bench_random(
+    n: int,
+    first_seed: int = 1000,
+    terrain: str | None = None,
+    workers: int = 2,
+    show_progress: bool = False,
+) -> dict[str, Any]:
+    """``bench estimator --random N``: generated missions ``first_seed .. first_seed + n - 1``
+    in up to 2 worker processes (a progress bar on stderr when ``show_progress``). Per filter
+    and for ``firmware_onboard``: ``rms_deg`` and ``max_deg`` the worst over the missions,
+    ``*_median`` and ``*_p95``; ``missions`` lists every mission's figures. ``checks`` are the
+    Kalman targets on the worst figures (against the best baseline's worst RMS), plus
+    ``firmware_rms_ok`` (worst firmware RMS <= FIRMWARE_TARGET_RMS_DEG), which ``pass`` leaves
+    out."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    from functools import partial
+
+    seeds = list(range(first_seed, first_seed + n))
+    workers = max(1, min(2, workers, n))
+    bar = None
+    if show_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, unit="mission", file=sys.stderr, leave=False)
+    runs: list[dict[str, Any]] = []
+    run = partial(random_mission_run, terrain=terrain)
+    if workers == 1:
+        for seed in seeds:
+            runs.append(run(seed))
+            if bar is not None:
+                bar.update(1)
+    else:
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            for r in pool.map(run, seeds):
+                runs.append(r)
+                if bar is not None:
+                    bar.update(1)
+    if bar is not None:
+        bar.close()
+    stats = {name: _spread(runs, name) for name in FILTERS}
+    onboard = _spread(runs, "firmware_onboard")
+    expected = sum(r["duration_s"] for r in runs) * 25.0
+    report: dict[str, Any] = {
+        "scenario": "random",
+        "seeds": seeds,
+        "terrain": terrain,
+        "tuning_seeds": "< 1000 (dev: generated missions 1..30)",
+        "eval_start_s": EVAL_START_S,
+        "filters": stats,
+        "firmware_onboard": onboard,
+        "imu_frames_lost_fraction": max(0.0, 1.0 - sum(r["imu_frames"] for r in runs) / expected),
+        "missions": runs,
+        "targets": {
+            "rms_deg": TARGET_RMS_DEG,
+            "max_deg": TARGET_MAX_DEG,
+            "rms_vs_best_baseline": TARGET_BASELINE_RATIO,
+            "firmware_onboard_rms_deg": FIRMWARE_TARGET_RMS_DEG,
+        },
+    }
+    report["checks"] = checks(stats)
+    report["checks"]["firmware_rms_ok"] = onboard["rms_deg"] <= FIRMWARE_TARGET_RMS_DEG
+    return report
+
+
+def format_random(report: dict[str, Any]) -> str:
+    """The human table of ``bench_random``: worst / median / p95 RMS and max (deg) per filter."""
+    n = len(report["seeds"])
+    lines = [
+        f"bench estimator --random {n}: seeds {report['seeds'][0]}..{report['seeds'][-1]} "
+        f"(tuned on seeds {report['tuning_seeds']}), IMU frames lost "
+        f"{100 * report['imu_frames_lost_fraction']:.1f} %",
+        f"{'filter':<18}{'RMS worst':>10}{'median':>8}{'p95':>8}{'max worst':>10}{'median':>8}"
+        f"{'p95':>8}  worst seed",
+    ]
+    rows = [*report["filters"].items(), ("firmware_onboard", report["firmware_onboard"])]
+    for name, s in rows:
+        lines.append(
+            f"{name:<18}{s['rms_deg']:>10.3f}{s['rms_deg_median']:>8.3f}{s['rms_deg_p95']:>8.3f}"
+            f"{s['max_deg']:>10.3f}{s['max_deg_median']:>8.3f}{s['max_deg_p95']:>8.3f}"
+            f"  {s['worst_seed']}"
+        )
+    c = report["checks"]
+    lines.append(
+        f"kalman: worst RMS <= {TARGET_RMS_DEG} {'ok' if c['rms_ok'] else 'MISSED'}, worst max <= "
+        f"{TARGET_MAX_DEG} {'ok' if c['max_ok'] else 'MISSED'}, / best baseline "
+        f"{c['rms_ratio_to_best_baseline']:.2f} <= {TARGET_BASELINE_RATIO} "
+        f"{'ok' if c['ratio_ok'] else 'MISSED'}; firmware worst RMS <= {FIRMWARE_TARGET_RMS_DEG} "
+        f"{'ok' if c['firmware_rms_ok'] else 'MISSED'} (reported, not in PASS)"
+    )
+    lines.append("PASS" if c["pass"] else "FAIL")
+    return "\n".join(lines)
+
+
 def cmd_bench_estimator(args: argparse.Namespace) -> int:
     """``spherebench bench estimator``; exit 1 when the Kalman filter misses a target, 2 on
     bad input."""
+    if args.random is not None:
+        if args.random < 1 or args.first_seed < 0:
+            print("spherebench: error: --random N needs N >= 1, --first-seed >= 0", file=sys.stderr)
+            return 2
+        report = bench_random(args.random, args.first_seed, args.terrain, args.workers, True)
+        print(json.dumps(report, indent=2) if args.json else format_random(report))
+        return 0 if report["checks"]["pass"] else 1
     seeds = [args.seed] if args.seed is not None else list(HELD_OUT_SEEDS)
     try:
         report = bench_estimator(args.scenario, seeds, show_progress=sys.stderr.isatty())
@@ -315,4 +465,20 @@ def add_parsers(bsub: argparse._SubParsersAction) -> None:
         "--seed", type=int, default=None, help=f"one seed (default: {list(HELD_OUT_SEEDS)})"
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument(
+        "--random", type=int, default=None, metavar="N",
+        help="instead: N generated missions (sim/mission_random.py) from seed --first-seed on; "
+        "worst, median and p95 per filter and for the firmware's own estimate",
+    )  # fmt: skip
+    p.add_argument(
+        "--first-seed", type=int, default=1000,
+        help="first mission seed of --random (default 1000: seeds >= 1000 are never tuned on)",
+    )  # fmt: skip
+    p.add_argument(
+        "--terrain", default=None, choices=("flat", "slope", "ramp", "grid"),
+        help="--random: one terrain for every mission (default: each seed picks one)",
+    )  # fmt: skip
+    p.add_argument(
+        "--workers", type=int, default=2, help="--random: worker processes (1..2, default 2)"
+    )
     p.set_defaults(func=cmd_bench_estimator)

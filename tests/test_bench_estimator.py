@@ -71,3 +71,21 @@ def test_cli_names_a_missing_scenario_file(
     assert main(["bench", "estimator", "--scenario", missing]) == 2
     err = capsys.readouterr().err.strip()
     assert "nope.toml" in err and "\n" not in err
+
+
+def test_random_missions_report_worst_median_and_p95(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["bench", "estimator", "--random", "2", "--first-seed", "1000", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["seeds"] == [1000, 1001]
+    assert min(out["seeds"]) >= 1000  # never a tuning seed
+    names = {"kalman", "madgwick", "mahony", "complementary"}
+    assert set(out["filters"]) == names
+    for s in [*out["filters"].values(), out["firmware_onboard"]]:
+        for key in ("rms_deg", "max_deg"):
+            assert s[key] >= s[f"{key}_p95"] >= s[f"{key}_median"] - 1e-12 >= 0.0
+        assert s["max_deg"] >= s["rms_deg"]
+    for name in [*names, "firmware_onboard"]:  # the worst is the worst mission's figure
+        worst = max(m[name]["rms_deg"] for m in out["missions"])
+        assert (out["filters"].get(name) or out["firmware_onboard"])["rms_deg"] == worst
+    assert code == (0 if out["checks"]["pass"] else 1)
+    assert isinstance(out["checks"]["firmware_rms_ok"], bool)

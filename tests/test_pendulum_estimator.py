@@ -263,3 +263,20 @@ def test_on_message_takes_real_mavlink_frames() -> None:
     assert e.forward_rad == pytest.approx(0.0, abs=1e-3)
     assert e.lateral_rad == pytest.approx(0.0, abs=1e-3)
     assert kf.gyro_bias_rps[0][0] == pytest.approx(math.radians(g / GYRO_LSB_PER_DPS), rel=1e-3)
+
+
+def test_boot_calibration_tells_a_swinging_window_from_a_still_one() -> None:
+    rng = np.random.default_rng(5)
+    bias = np.array([0.1, -0.2, 0.05])
+    still, swing = BootCalibration(), BootCalibration()
+    for k in range(30):
+        t = 0.04 * k
+        g_still = bias + 0.001 * rng.standard_normal(3)
+        g_swing = bias + np.array([0.0, 1.5 * math.sin(8.0 * t), 0.0])
+        acc = np.array([0.0, 0.0, G0_MPS2])
+        still.add(ImuSample(t, acc, g_still))
+        swing.add(ImuSample(t, acc, g_swing))
+    assert still.done and swing.done
+    assert still.still and not swing.still
+    assert still.gyro_bias_rps == pytest.approx(bias, abs=0.002)
+    assert swing.gyro_std_rps[1] > 0.5  # the spread the Kalman filter widens its prior by
