@@ -25,7 +25,7 @@ import can
 import numpy as np
 
 from bridge import hil_frames as hf
-from sim.firmware import MODES, default_params
+from sim.firmware import MODES, default_params, steer_full_scale
 from sim.live import MIN_SLEEP_S, Pacer
 from sim.metrics import compute_metrics
 from sim.runner import trace_columns
@@ -124,15 +124,16 @@ class HilPlant:
         self.every = max(1, round(BOARD_TICK_S / twin.tick_s))
         adc_rate = twin.sensors.adc_model.spec.rate_hz
         self.adc_every = max(1, round(1.0 / (adc_rate * BOARD_TICK_S)))
-        lateral_max = default_params()["lateral_max_rad"]
-        for t, v, lat in scenario.drive.reference:
-            if abs(math.radians(lat)) > lateral_max + 1e-6 or abs(v) > 2.5 + 1e-6:
+        # the board flies its default parameters: its steer_mode says what the column means
+        full_scale = steer_full_scale(default_params())
+        for t, v, steer in scenario.drive.reference:
+            if abs(math.radians(steer)) > full_scale + 1e-6 or abs(v) > 2.5 + 1e-6:
                 raise HilError(
                     f"[drive] reference at t = {t:g} s is beyond what the board accepts "
-                    f"(|speed| <= 2.5 m/s, |lateral| <= {math.degrees(lateral_max):.1f} deg)"
+                    f"(|speed| <= 2.5 m/s, |steer| <= {math.degrees(full_scale):.1f})"
                 )
         self.ground = ScriptedOperator(
-            Schedule(scenario.drive.reference), scenario.drive.command_period, lateral_max, 1
+            Schedule(scenario.drive.reference), scenario.drive.command_period, full_scale, 1
         )
         self.faults = faults
         idx = twin.sensor_truth_index

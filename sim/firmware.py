@@ -17,9 +17,13 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 LIB_PATH = REPO / "firmware" / "build" / "host" / "librover_core.so"
-ABI_VERSION = 2  # RC_ABI_VERSION of the header these structs mirror
+ABI_VERSION = 3  # RC_ABI_VERSION of the header these structs mirror
 
 MODES = ("calibrating", "disarmed", "armed", "failsafe")
+CALIB_STATES = ("done", "collecting", "gyro moved", "accel moved", "joint moved")
+"""enum rc_calib_state: why a boot calibration has not completed yet (rc_outputs.calib_state)."""
+STEER_MODES = ("yaw_rate", "lateral")
+"""enum rc_steer_mode: rc_params.steer_mode is the index (0.0 or 1.0)."""
 
 
 class FirmwareError(RuntimeError):
@@ -47,6 +51,7 @@ OUTPUT_FLOATS = (
     "speed_mps", "accel_mps2", "forward_rad", "forward_rate_rad_s", "lateral_rad",
     "lateral_joint_rad", "lateral_joint_rate", "shell_roll_rate", "forward_cmd_rad",
     "speed_ref_mps", "lateral_ref_rad", "pack_v", "pack_a",
+    "heading_rad", "yaw_rate_rad_s", "yaw_rate_ref_rad_s", "heading_ref_rad",
 )  # fmt: skip
 
 
@@ -58,7 +63,7 @@ class RcOutputs(ctypes.Structure):
         ("mode", ctypes.c_uint8),
         ("command_status", ctypes.c_uint8),
         ("saturated", ctypes.c_uint8),
-        ("pad", ctypes.c_uint8),
+        ("calib_state", ctypes.c_uint8),
         *((name, ctypes.c_float) for name in OUTPUT_FLOATS),
     ]
 
@@ -77,6 +82,11 @@ PARAM_NAMES = (
     "fwd_kp", "fwd_kd", "fwd_kv",
     "lat_kw1", "lat_ki", "lat_kw2", "lat_kw3", "lat_kr", "lat_kri", "lat_i_max_nm",
     "pack_low_v", "pack_low_s",
+    "calib_gyro_tol_dps", "calib_accel_tol_g", "calib_joint_tol_rad",
+    "hold_kp", "hold_kd", "hold_ki",
+    "accel_off_x", "accel_off_y", "accel_off_z", "accel_scl_x", "accel_scl_y", "accel_scl_z",
+    "steer_mode", "yaw_rate_max_rad_s", "yaw_curv_per_rad", "head_kp", "head_ki",
+    "head_i_max_rad", "yaw_min_speed_mps", "steer_lat_rate_max", "lat_kv",
 )  # fmt: skip
 
 
@@ -159,6 +169,19 @@ def default_params() -> dict[str, float]:
     p = RcParams()
     lib.rc_params_default(ctypes.byref(p))
     return {name: float(getattr(p, name)) for name in PARAM_NAMES}
+
+
+def params_of(p: RcParams) -> dict[str, float]:
+    """An rc_params struct as a name -> value table."""
+    return {name: float(getattr(p, name)) for name in PARAM_NAMES}
+
+
+def steer_full_scale(params: dict[str, float]) -> float:
+    """What MANUAL_CONTROL y = +-1000 means under ``params``' steer_mode: the yaw-rate limit
+    (rad/s) or the lateral angle limit (rad)."""
+    if STEER_MODES[round(params["steer_mode"])] == "lateral":
+        return params["lateral_max_rad"]
+    return params["yaw_rate_max_rad_s"]
 
 
 LINK_COUNTERS = (

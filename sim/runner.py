@@ -115,11 +115,22 @@ def run_scenario(
         summary["link"] = pilot.link_summary()
         summary["metrics"] = {
             **compute_metrics(
-                scenario.drive.reference, trace, scenario.duration, scenario.initial.release_s
+                scenario.drive.reference,
+                trace,
+                scenario.duration,
+                scenario.initial.release_s,
+                steer_mode=pilot.steer_mode,
+                calibrated_s=_calibrated_at(pilot.mode_changes),
             ),
             "max_motor_current_a": twin.max_motor_current,
         }
     return RunResult(scenario, summary, trace)
+
+
+def _calibrated_at(mode_changes: list[tuple[float, str]]) -> float:
+    """When the firmware left calibration, s (the run's end if it never did)."""
+    left = [t for t, m in mode_changes if m != "calibrating"]
+    return left[0] if left else math.inf
 
 
 def summarize(scenario: Scenario, twin: Twin, trace: dict[str, np.ndarray], wall_s: float) -> dict:

@@ -64,6 +64,10 @@ _KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: isinstance(v, dict) and all(map(_number, v.values())),
         "a table of name = number",
     ),
+    "params": (
+        lambda v: isinstance(v, dict) and all(_number(x) or isinstance(x, str) for x in v.values()),
+        'a table of name = number (steer_mode = "yaw_rate" or "lateral")',
+    ),
 }
 
 # section -> key -> kind; "" is the top level
@@ -102,10 +106,20 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "lateral_deg": "float",
         "soc": "float",
         "release_s": "float",
+        "heading_deg": "float",
     },
     "sensors": {"noise": "bool"},
     "battery": {"unit_variation": "bool"},
-    "firmware": {"tick": "float", "params": "floats", "signing_key_file": "str"},
+    "firmware": {
+        "tick": "float",
+        "params": "params",
+        "signing_key_file": "str",
+        "timing_scale": "float",
+        "accel_calibration": "str",
+        "dlpf_cfg": "int",
+        "compute_delay_s": "float",
+        "escon_tau_s": "float",
+    },
     "radio": {
         "model": "str",
         "air_rate": "int",
@@ -271,8 +285,14 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     fw_raw = t["firmware"]
     fw = Firmware(
         tick=float(fw_raw.get("tick", Firmware.tick)),
-        params=tuple(sorted((k, float(v)) for k, v in fw_raw.get("params", {}).items())),
+        params=tuple(sorted(_firmware_params(fw_raw.get("params", {}), src).items())),
         signing_key_file=str(fw_raw.get("signing_key_file", "")),
+        accel_calibration=str(fw_raw.get("accel_calibration", Firmware.accel_calibration)),
+        **{
+            k: (int(fw_raw[k]) if k == "dlpf_cfg" else float(fw_raw[k]))
+            for k in ("timing_scale", "dlpf_cfg", "compute_delay_s", "escon_tau_s")
+            if k in fw_raw
+        },
     )
     _require(
         0.001 <= fw.tick <= 0.1,
@@ -281,9 +301,13 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
         f"must be within 0.001..0.1 s, got {fw.tick}",
     )
     _check_firmware_params(fw, src)
+    _check_timing(fw, src)
     ph_raw = dict(t["physics"])
+    timed = mode == "closed-loop" and fw.timing_scale > 0.0
     if mode == "closed-loop" and "tick" not in ph_raw:
-        ph_raw["tick"] = fw.tick  # the drive chain runs every physics step, so this is exact
+        # the drive chain runs every physics step, so a tick of the control period is exact;
+        # with the Mega's delays on, the twin ticks at the physics step so they resolve to it
+        ph_raw["tick"] = ph_raw.get("timestep", Physics.timestep) if timed else fw.tick
     ph = Physics(**{k: (v if isinstance(v, bool) else float(v)) for k, v in ph_raw.items()})
     _require(
         0.0001 <= ph.timestep <= 0.005,
@@ -313,7 +337,11 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
 
     ini = Initial(**{k: float(v) for k, v in t["initial"].items()})
     _require(0.0 <= ini.soc <= 1.0, src, "[initial] soc", f"must be within 0..1, got {ini.soc}")
-    for name, v in (("forward_deg", ini.forward_deg), ("lateral_deg", ini.lateral_deg)):
+    for name, v in (
+        ("forward_deg", ini.forward_deg),
+        ("lateral_deg", ini.lateral_deg),
+        ("heading_deg", ini.heading_deg),
+    ):
         _require(
             v is None or abs(v) <= 180, src, f"[initial] {name}", "must be within -180..180 deg"
         )
@@ -325,6 +353,14 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
             src,
             "[firmware] tick",
             f"must be a whole multiple of the twin tick {ph.tick} s, got {fw.tick}",
+        )
+    if timed:
+        _require(
+            abs(ph.tick - ph.timestep) < 1e-12,
+            src,
+            "[physics] tick",
+            f"must equal the timestep {ph.timestep} s while [firmware] timing_scale > 0 (the "
+            f"Mega's delays resolve to the twin tick), got {ph.tick}; leave it out",
         )
     _require(
         0.0 <= ini.release_s <= top["duration"],
@@ -435,6 +471,52 @@ def _radio(raw: dict[str, Any], src: str) -> Radio:
     return r
 
 
+def _check_timing(fw: Firmware, src: str) -> None:
+    from sim.imu_calibration import CALIBRATIONS
+
+    _require(
+        fw.accel_calibration in CALIBRATIONS,
+        src,
+        "[firmware] accel_calibration",
+        f"must be one of {', '.join(map(repr, CALIBRATIONS))}, got {fw.accel_calibration!r}",
+    )
+    _require(
+        0.0 <= fw.timing_scale <= 10.0,
+        src,
+        "[firmware] timing_scale",
+        f"must be within 0..10 (1 = the Mega, 0 = no delays), got {fw.timing_scale}",
+    )
+    _require(
+        0 <= fw.dlpf_cfg <= 6,
+        src,
+        "[firmware] dlpf_cfg",
+        f"must be an MPU-6050 DLPF_CFG 0..6, got {fw.dlpf_cfg}",
+    )
+    for key in ("compute_delay_s", "escon_tau_s"):
+        v = getattr(fw, key)
+        _require(0.0 <= v <= 0.05, src, f"[firmware] {key}", f"must be within 0..0.05 s, got {v}")
+
+
+def _firmware_params(raw: Mapping[str, Any], src: str) -> dict[str, float]:
+    """[firmware.params] as the core's float table; ``steer_mode`` is named by its mode."""
+    from sim.firmware import STEER_MODES
+
+    out: dict[str, float] = {}
+    for name, v in raw.items():
+        if name == "steer_mode":
+            _require(
+                v in STEER_MODES,
+                src,
+                "[firmware.params] steer_mode",
+                f"must be one of {', '.join(map(repr, STEER_MODES))}, got {v!r}",
+            )
+            out[name] = float(STEER_MODES.index(v))
+            continue
+        _require(not isinstance(v, str), src, f"[firmware.params] {name}", "must be a number")
+        out[name] = float(v)
+    return out
+
+
 def _check_firmware_params(fw: Firmware, src: str) -> None:
     from sim.firmware import PARAM_NAMES  # the struct layout only; the library is not loaded
 
@@ -467,6 +549,19 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
     sc = parse_scenario(raw, src=str(path))
     return sc if sc.name else _with_name(sc, path.stem)
+
+
+def with_timing_scale(sc: Scenario, scale: float) -> Scenario:
+    """``sc`` with ``[firmware] timing_scale = scale`` (0..10) and, for a closed loop, the twin
+    ticking at the physics step as the timing model needs."""
+    from dataclasses import replace
+
+    if not 0.0 <= scale <= 10.0:
+        raise ScenarioError(f"timing scale must be within 0..10, got {scale}")
+    out = replace(sc, firmware=replace(sc.firmware, timing_scale=float(scale)))
+    if sc.drive.mode == "closed-loop" and scale > 0.0:
+        out = replace(out, physics=replace(sc.physics, tick=sc.physics.timestep))
+    return out
 
 
 def _with_name(sc: Scenario, name: str) -> Scenario:

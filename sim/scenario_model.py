@@ -100,6 +100,7 @@ class Initial:
     lateral_deg: float | None = None
     soc: float = 1.0  # battery state of charge, 0..1
     release_s: float = 0.0  # the shell is held in place (by hand) until this time, s
+    heading_deg: float = 0.0  # heading at t = 0, deg CCW from +x (+x is uphill on a slope)
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,17 @@ class Firmware:
     # MAVLink signing key file for the core's link (SIGNING.md; spherebench keygen), "" = off.
     # The path only: the scenario is published and logged, the key never is.
     signing_key_file: str = ""
+    # The Mega's timing in the loop (sim/mega_timing.py): 1 = the flight image, 2 = every delay
+    # doubled (margin), 0 = the ideal instantaneous loop. The parts, each at its datasheet or
+    # simavr value by default: MPU-6050 DLPF_CFG, sample-to-setpoint time, ESCON set-value lag.
+    timing_scale: float = 1.0
+    # The box accelerometer's stored per-unit calibration (sim/imu_calibration.py):
+    # "six_position" = the twin unit's offsets and sensitivities within the procedure's
+    # residual, "none" = the datasheet nominals (a unit nobody calibrated).
+    accel_calibration: str = "six_position"
+    dlpf_cfg: int = 3
+    compute_delay_s: float = 0.0047
+    escon_tau_s: float = 0.000512
 
 
 @dataclass(frozen=True)

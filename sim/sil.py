@@ -8,8 +8,12 @@ one ``rc_tick`` runs, its telemetry frames go back to the ground station, and it
 setpoints go to the drive chain for the next period. Nothing here decides a current: that is
 all C. While the scenario's link is down, no byte passes either way.
 
-Timing: the sample is taken at the start of the period and the setpoint applies for the whole
-period (zero compute latency; the Mega's own tick cost is reported by the AVR build).
+Timing (sim/mega_timing.py, ``[firmware] timing_scale``): by default the Mega's delays sit
+between the twin and the core, so the loop is flown as the flight image will fly it: the IMU
+truth passes the MPU-6050's DLPF at every twin tick (1 ms), the setpoint of the sample taken
+at t applies from t + the sample-to-setpoint time, quantised and lagged as the ESCON resolves
+its PWM set value. ``timing_scale = 0`` is the old ideal loop: the sample taken at the start of
+the period, its setpoint applied for the whole period at once.
 """
 
 from __future__ import annotations
@@ -27,7 +31,16 @@ from protocol.codec import (
     MANUAL_SPEED_FULL_SCALE_MPS,
     manual_control_from,
 )
-from sim.firmware import MODES, OUTPUT_FLOATS, FirmwareCore
+from sim.firmware import (
+    MODES,
+    OUTPUT_FLOATS,
+    STEER_MODES,
+    FirmwareCore,
+    params_of,
+    steer_full_scale,
+)
+from sim.imu_calibration import six_position_params
+from sim.mega_timing import ImuLowPass, MegaTiming, SetpointPath
 from sim.scenario import Scenario, ScenarioError, Schedule
 from sim.sensor_stream import SensorStream
 from sim.sensors import ImuSpec
@@ -36,6 +49,7 @@ from sim.twin import Twin
 TELEMETRY_COLUMNS = (
     "fw_mode", "fw_speed_mps", "fw_speed_ref_mps", "fw_forward_deg", "fw_forward_cmd_deg",
     "fw_lateral_deg", "fw_lateral_joint_deg", "fw_lateral_ref_deg", "fw_pack_v", "fw_pack_a",
+    "fw_heading_deg", "fw_yaw_rate_dps", "fw_yaw_rate_ref_dps", "fw_calib_state",
 )  # fmt: skip
 _SRC = {name: i for i, name in enumerate(OUTPUT_FLOATS)}
 
@@ -75,13 +89,18 @@ class GroundLink(Protocol):
 class ScriptedOperator:
     """The ground station a scenario stands in for, speaking MAVLink: a GCS HEARTBEAT at 1 Hz,
     MANUAL_CONTROL (dead-man held) from the reference table at ``command_period``, and
-    MAV_CMD_COMPONENT_ARM_DISARM every 0.5 s until the rover acknowledges it."""
+    MAV_CMD_COMPONENT_ARM_DISARM every 0.5 s until the rover acknowledges it.
+
+    The table's third column is the steering reference in degrees (yaw rate, deg/s, or the
+    lateral angle, deg, by the firmware's steer_mode); ``steer_full_scale`` is what
+    MANUAL_CONTROL y = +-1000 means in radians (the firmware's yaw_rate_max_rad_s or
+    lateral_max_rad)."""
 
     def __init__(
         self,
         reference: Schedule,
         command_period_s: float,
-        lateral_limit_rad: float,
+        steer_full_scale: float,
         target: int,
         signing_key: bytes | None = None,
     ) -> None:
@@ -89,7 +108,7 @@ class ScriptedOperator:
         on simulated time (10 µs units since t = 0), so a run stays reproducible."""
         self.reference = reference
         self.period = command_period_s
-        self.lateral_limit = lateral_limit_rad
+        self.steer_full_scale = steer_full_scale
         self.target = target
         self.mav = mavlink.MAVLink(None, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
         self.mav.robust_parsing = True
@@ -124,9 +143,9 @@ class ScriptedOperator:
             ).pack(mav)
         if now >= self._next_manual - 1e-9:
             self._next_manual += self.period
-            speed, lat_deg = self.reference.at(now)
+            speed, steer_deg = self.reference.at(now)
             out += manual_control_from(
-                speed, math.radians(lat_deg), self.lateral_limit, True, self.target
+                speed, math.radians(steer_deg), self.steer_full_scale, True, self.target
             ).pack(mav)
         return bytes(out)
 
@@ -193,11 +212,21 @@ class ClosedLoopPilot:
         ``wrap_operator`` wraps that operator before the air link (e.g. a ground station's
         mission log, which records what reaches the ground)."""
         fw = scenario.firmware
-        self.core = FirmwareCore({**dict(fw.params), "tick_s": fw.tick})
+        self.core = FirmwareCore({**_unit_calibration(scenario, twin), **dict(fw.params),
+                                  "tick_s": fw.tick})  # fmt: skip
         key = _signing_key(fw.signing_key_file)
         if key is not None:  # its own frames as link 1; the ground station's are link 0
             self.core.enable_signing(key, link_id=ROVER_SIGNING_LINK_ID)
         self.stream = SensorStream(twin.sensors, fw.tick)
+        self.timing = MegaTiming(
+            scale=fw.timing_scale,
+            dlpf_cfg=fw.dlpf_cfg,
+            compute_delay_s=fw.compute_delay_s,
+            escon_tau_s=fw.escon_tau_s,
+            full_scale_a=float(self.core.params.current_limit_a),
+        )
+        self._lpf = None if self.timing.ideal else ImuLowPass(self.timing, twin.tick_s)
+        self._path = None if self.timing.ideal else SetpointPath(self.timing)
         self.every = max(1, round(fw.tick / twin.tick_s))
         adc_rate = twin.sensors.adc_model.spec.rate_hz
         self.adc_every = max(1, round(1.0 / (adc_rate * fw.tick)))
@@ -206,7 +235,7 @@ class ClosedLoopPilot:
             ground = ScriptedOperator(
                 Schedule(scenario.drive.reference),
                 scenario.drive.command_period,
-                float(self.core.params.lateral_max_rad),
+                self.steer_full_scale,
                 self.core.system_id,
                 signing_key=key,
             )
@@ -235,39 +264,60 @@ class ClosedLoopPilot:
         self.mode_changes: list[tuple[float, str]] = []
         self._mode = -1
 
+    @property
+    def steer_mode(self) -> str:
+        """The firmware's steering mode: "yaw_rate" or "lateral"."""
+        return STEER_MODES[round(self.core.params.steer_mode)]
+
+    @property
+    def steer_full_scale(self) -> float:
+        """MANUAL_CONTROL y = +-1000 in the firmware's steering units, rad/s or rad."""
+        return steer_full_scale(params_of(self.core.params))
+
     def _check_reference(self, scenario: Scenario) -> None:
         """Refuse, before running, a reference the core would refuse in flight (it would then
         see no valid command and go to failsafe)."""
-        p = self.core.params
-        for t, v, lat in scenario.drive.reference:
+        lateral = self.steer_mode == "lateral"
+        name, unit = ("lateral_max_rad", "deg") if lateral else ("yaw_rate_max_rad_s", "deg/s")
+        limit = math.degrees(self.steer_full_scale)
+        for t, v, steer in scenario.drive.reference:
             if abs(v) > MANUAL_SPEED_FULL_SCALE_MPS + 1e-6:
                 raise ScenarioError(
                     f"[drive] reference at t = {t:g} s: {v:g} m/s is beyond MANUAL_CONTROL's "
                     f"+-{MANUAL_SPEED_FULL_SCALE_MPS:g} m/s (the joystick's full scale)"
                 )
-            if abs(math.radians(lat)) > p.lateral_max_rad + 1e-6:
+            if abs(steer) > limit + 1e-6:
                 raise ScenarioError(
-                    f"[drive] reference at t = {t:g} s: {lat:g} deg is beyond the firmware's "
-                    f"lateral_max_rad {math.degrees(p.lateral_max_rad):.1f} deg (lower it, or "
-                    "raise [firmware.params] lateral_max_rad)"
+                    f"[drive] reference at t = {t:g} s: {steer:g} {unit} is beyond the "
+                    f"firmware's {name} {limit:.1f} {unit} under steer_mode {self.steer_mode!r} "
+                    f"(lower it, or raise [firmware.params] {name})"
                 )
 
     def _link_up(self, t: float) -> bool:
         return not any(a <= t < b for a, b in self.link_down)
 
     def setpoint_for_tick(self, twin: Twin) -> tuple[float, float]:
-        """The motor current setpoints (A) for the twin's next tick."""
+        """The motor current setpoints (A) for the twin's next tick: the mean of what the
+        ESCONs are asked for over it."""
+        if self._lpf is not None:
+            np.take(twin.data.sensordata, self._imu_idx, out=self._truth)
+            self._lpf.update(self._truth)
         if self._n_ticks % self.every == 0:
             self._control(twin)
         self._n_ticks += 1
+        if self._path is not None:
+            return self._path.applied(twin.now, twin.tick_s)
         return self.setpoint
 
     def _control(self, twin: Twin) -> None:
         core = self.core
         t = twin.now
         sd = twin.data.sensordata
-        np.take(sd, self._imu_idx, out=self._truth)
-        self.stream.imu_into(self._truth, core.inputs_i16)
+        if self._lpf is not None:
+            self.stream.imu_into(self._lpf.out, core.inputs_i16)
+        else:
+            np.take(sd, self._imu_idx, out=self._truth)
+            self.stream.imu_into(self._truth, core.inputs_i16)
         self.stream.encoders_into(sd[self._enc_idx], core.encoders)
         fresh = self._n_control % self.adc_every == 0
         if fresh:
@@ -292,6 +342,8 @@ class ClosedLoopPilot:
         c = core.currents
         self.setpoint = (float(c[0]), float(c[1]))
         mode = core.outputs.mode
+        if self._path is not None:  # drv_escon: enable pin low only while disarmed
+            self._path.command(self.setpoint, t, enabled=MODES[mode] != "disarmed")
         if mode != self._mode:
             self._mode = mode
             self.mode_changes.append((t, MODES[mode]))
@@ -320,6 +372,21 @@ class ClosedLoopPilot:
         out[7] = e[_SRC["lateral_ref_rad"]] * deg
         out[8] = e[_SRC["pack_v"]]
         out[9] = e[_SRC["pack_a"]]
+        out[10] = e[_SRC["heading_rad"]] * deg
+        out[11] = e[_SRC["yaw_rate_rad_s"]] * deg
+        out[12] = e[_SRC["yaw_rate_ref_rad_s"]] * deg
+        out[13] = self.core.outputs.calib_state
+
+
+def _unit_calibration(scenario: Scenario, twin: Twin) -> dict[str, float]:
+    """The box accelerometer's stored calibration for this twin unit ([firmware]
+    accel_calibration; sim/imu_calibration.py): its own seeded draw, so the sensor streams
+    are untouched."""
+    if scenario.firmware.accel_calibration != "six_position" or not scenario.sensors.noise:
+        return {}  # ideal sensors have nothing to calibrate
+    imu = twin.sensors.imu_models["differential"]
+    rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 0x6CA1]))
+    return six_position_params(imu.bias_accel_m_s2, imu.scale_error_accel, rng)
 
 
 def closed_loop_twin(scenario: Scenario) -> Twin:

@@ -201,7 +201,8 @@ class Twin:
         lat = sc.initial.lateral_deg if sc.initial.lateral_deg is not None else first_hold[2]
         d = self.data
         d.qpos[:3] = start
-        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        half = 0.5 * math.radians(sc.initial.heading_deg)  # a turn about the world vertical
+        d.qpos[3:7] = (math.cos(half), 0.0, 0.0, math.sin(half))
         self._hand_eq: int | None = None
         if sc.initial.release_s > 0.0:
             d.mocap_pos[self.model.body("hand").mocapid[0]] = start

@@ -222,7 +222,7 @@ def cmd_targets(args: argparse.Namespace) -> int:
             bar.set_postfix_str(name)
             bar.update(1)
 
-        report = run_targets(seed=args.seed, progress=step)
+        report = run_targets(seed=args.seed, progress=step, timing_scale=args.timing_scale)
     runs = report.pop("_runs")
     ok = all(c["pass"] for row in report["rows"] for c in row["checks"])
     report["all_pass"] = ok
@@ -277,6 +277,14 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("targets", help="closed-loop targets: twin vs thesis vs target")
     t.add_argument("--seed", type=int, default=1, help="sensor-noise seed (default 1)")
     t.add_argument("--json", action="store_true", help="print the report as JSON")
+    t.add_argument(
+        "--timing-scale",
+        type=float,
+        default=None,
+        metavar="K",
+        help="[firmware] timing_scale for every scenario: 1 the Mega's delays (the scenarios' "
+        "default), 2 doubled, 0 the ideal loop",
+    )
     t.add_argument("--plot", metavar="DIR", help="write speed_steps.png and circle.png here")
     t.set_defaults(func=cmd_targets)
 

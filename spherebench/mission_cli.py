@@ -152,7 +152,7 @@ def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> 
     from bridge.session import Keys, ZenohOptions, free_loopback_ports, open_session
     from groundstation.mission_log import MissionLogWriter, MissionMeta, scenario_record
     from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
-    from sim.firmware import default_params
+    from sim.firmware import default_params, steer_full_scale
     from sim.scenario import Schedule, load_scenario
     from sim.sil import ScriptedOperator
 
@@ -170,8 +170,8 @@ def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> 
     keys = Keys(rover)
     meta = MissionMeta(rover, "twin", time.time(), scenario_record(sc), sc.seed)
     writer = MissionLogWriter(out, meta)
-    lateral_max = default_params()["lateral_max_rad"]
-    op = ScriptedOperator(Schedule(sc.drive.reference), sc.drive.command_period, lateral_max, 1)
+    full_scale = steer_full_scale({**default_params(), **dict(sc.firmware.params)})
+    op = ScriptedOperator(Schedule(sc.drive.reference), sc.drive.command_period, full_scale, 1)
     lock = threading.Lock()
     down, up = MavCodec(), MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
     t0 = time.monotonic()

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from sim.runner import RunResult, run_scenario
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, with_timing_scale
 from sim.scene import SHELL_RADIUS_M
 
 
@@ -83,12 +83,20 @@ ROWS: tuple[tuple[str, str, tuple[Check, ...]], ...] = (
 )  # fmt: skip
 
 
-def run_targets(seed: int = 1, progress: Callable[[str], None] | None = None) -> dict:
-    """Run every row's scenario with ``seed``; returns rows with values and pass flags, and
-    the runs themselves (for plotting) under ``"_runs"``."""
+def run_targets(
+    seed: int = 1,
+    progress: Callable[[str], None] | None = None,
+    timing_scale: float | None = None,
+) -> dict:
+    """Run every row's scenario with ``seed`` (and ``[firmware] timing_scale``, when given:
+    1 = the Mega's delays, 2 = doubled); returns rows with values and pass flags, and the runs
+    themselves (for plotting) under ``"_runs"``."""
     rows, runs = [], {}
     for label, name, checks in ROWS:
-        result = run_scenario(replace(load_scenario(name), seed=seed))
+        sc = replace(load_scenario(name), seed=seed)
+        if timing_scale is not None:
+            sc = with_timing_scale(sc, timing_scale)
+        result = run_scenario(sc)
         runs[name] = result
         if progress:
             progress(name)
@@ -105,7 +113,8 @@ def run_targets(seed: int = 1, progress: Callable[[str], None] | None = None) ->
         ]
         rows.append({"test": label, "scenario": name, "checks": values})
     extra = {"radius_m": runs["circle_minus_1mps_minus_10deg"].summary["metrics"]["turn_radius_m"]}
-    return {"seed": seed, "rows": rows, "circle": extra, "_runs": runs}
+    scale = timing_scale if timing_scale is not None else None
+    return {"seed": seed, "timing_scale": scale, "rows": rows, "circle": extra, "_runs": runs}
 
 
 def format_table(report: dict) -> list[str]:

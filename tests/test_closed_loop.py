@@ -11,6 +11,7 @@ import pytest
 
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
+from sim.sil import ARM_RETRY_S
 
 from .helpers import R, scenario, slope_hold_angle_deg
 
@@ -44,7 +45,7 @@ def test_speed_step_2p5mps_both_ways_meets_targets(name, seed):
 
 
 def test_targets_hold_with_2ms_physics_too():
-    m = _run("speed_step_2p5mps", 2, timestep=0.002).summary["metrics"]
+    m = _run("speed_step_2p5mps", 2, timestep=0.002, tick=0.002).summary["metrics"]
     assert m["rise_time_s"] <= 3.0 and m["settling_time_s"] <= 6.0 and m["overshoot_pct"] <= 4.0
 
 
@@ -96,9 +97,12 @@ def test_boots_calibrates_then_arms():
     )
     modes = r.summary["firmware"]["modes"]
     assert [x["mode"] for x in modes] == ["calibrating", "disarmed", "armed"]
-    assert modes[2]["t"] == pytest.approx(1.0, abs=0.05)  # calibration_s
+    # calibration_s at rest; the shell's first settling into the floor may restart it once
+    assert 1.0 <= modes[1]["t"] <= 1.1
+    next_retry = math.ceil(modes[1]["t"] / ARM_RETRY_S) * ARM_RETRY_S  # the operator's arm
+    assert modes[2]["t"] == pytest.approx(next_retry, abs=0.05)
     link = r.summary["link"]
-    assert link["armed_at_s"] == pytest.approx(1.0, abs=0.05)  # the COMMAND_ACK came back
+    assert link["armed_at_s"] == pytest.approx(next_retry, abs=0.05)  # the COMMAND_ACK came back
     assert link["frames_down"]["COMMAND_ACK"] >= 2  # refused while calibrating, then accepted
     assert link["bad_frames_down"] == 0
 

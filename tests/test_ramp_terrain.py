@@ -174,6 +174,9 @@ def climb() -> _Climb:
         terrain={"kind": "ramp", "slope_deg": 8.0, "ramp_start": 2.5, "ramp_length": 2.0},
         physics={"timestep": 0.002, "tick": 0.002},
         drive={"mode": "closed-loop", "reference": [[0.0, 0.0, 0.0], [1.5, 1.0, 0.0]]},
+        # contact statics, not steering: the thesis's lateral reference holds the joint still
+        # (the yaw-rate loop's roll-yaw wobble while climbing would add 5 % to the normal force)
+        firmware={"params": {"steer_mode": "lateral"}},
     )
     twin = closed_loop_twin(sc)
     pilot = ClosedLoopPilot(sc, twin)
@@ -275,7 +278,7 @@ def test_crossing_the_foot_is_one_plastic_impact_of_m_v_sin_alpha(climb):
 def test_ramp_climb_builtin_stops_and_holds_still_on_the_incline():
     sc = load_scenario("ramp_climb")
     assert sc.terrain.kind == "ramp" and sc.drive.mode == "closed-loop"
-    r = run_scenario(replace(sc, physics=replace(sc.physics, timestep=0.002)))
+    r = run_scenario(replace(sc, physics=replace(sc.physics, timestep=0.002, tick=0.002)))
     tr, ter = r.trace, sc.terrain
     a = math.radians(ter.slope_deg)
     stop = next(row[0] for row in sc.drive.reference if row[1] == 0.0 and row[0] > 0.0)

@@ -62,7 +62,8 @@ def _write(tmp_path, text: str):
         ("duration = [", "not valid TOML"),
         (CLOSED.replace("reference = [[0.0, 0.0, 0.0]]\n", ""), "[drive] reference"),
         (CLOSED + "[firmware.params]\nspeed_kq = 1.0\n", "[firmware.params] speed_kq"),
-        (CLOSED + '[firmware.params]\nspeed_kp = "fast"\n', "[firmware] params"),
+        (CLOSED + '[firmware.params]\nspeed_kp = "fast"\n', "[firmware.params] speed_kp"),
+        (CLOSED + '[firmware.params]\nsteer_mode = "fast"\n', "[firmware.params] steer_mode"),
         (CLOSED + "[firmware]\ntick = 0.005\n[physics]\ntick = 0.002\n", "[firmware] tick"),
         (CLOSED + "[firmware]\ntick = 0.5\n", "[firmware] tick"),
         (CLOSED.replace("[drive]", "[drive]\nlink_down = [[3.0, 2.0]]"), "[drive] link_down"),
@@ -236,7 +237,12 @@ def test_targets_command_reports_every_row_and_writes_plots(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "row, field", [("[2.0, 3.5, 0.0]", "MANUAL_CONTROL"), ("[2.0, 0.0, 28.0]", "lateral_max_rad")]
+    "row, field",
+    [
+        ("[2.0, 3.5, 0.0]", "MANUAL_CONTROL"),
+        ("[2.0, 0.0, 50.0]", "yaw_rate_max_rad_s"),  # deg/s under the default steering
+        ('[2.0, 0.0, 28.0]]\n[firmware.params]\nsteer_mode = "lateral"\n#', "lateral_max_rad"),
+    ],
 )
 def test_a_reference_the_firmware_would_refuse_is_refused_before_running(
     tmp_path, capsys, row, field

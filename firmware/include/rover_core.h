@@ -27,21 +27,37 @@
 extern "C" {
 #endif
 
-#define RC_ABI_VERSION 2u
+#define RC_ABI_VERSION 3u
 
 /* Operating modes (rc_outputs.mode). */
 enum rc_mode {
-    RC_MODE_CALIBRATING = 0, /* boot: averaging gyro offsets, motors off, arming refused */
+    RC_MODE_CALIBRATING = 0, /* boot: joint held, averaging gyro offsets at rest, arming refused */
     RC_MODE_DISARMED = 1,    /* motors off (zero current) */
     RC_MODE_ARMED = 2,       /* speed and lateral control running */
     RC_MODE_FAILSAFE = 3     /* no valid command: braking to 0 m/s, disarms once still */
+};
+
+/* Where the boot calibration stands (rc_outputs.calib_state): it completes only after
+ * calibration_s without motion; any motion restarts the window and says what moved. */
+enum rc_calib_state {
+    RC_CAL_DONE = 0,          /* calibrated: gyro offsets and the tilt are set */
+    RC_CAL_COLLECTING = 1,    /* at rest so far, averaging */
+    RC_CAL_GYRO_MOVED = 2,    /* window restarted: a gyro rate changed by > calib_gyro_tol_dps */
+    RC_CAL_ACCEL_MOVED = 3,   /* window restarted: the accelerometer moved by > calib_accel_tol_g */
+    RC_CAL_JOINT_MOVED = 4    /* window restarted: a joint moved by > calib_joint_tol_rad */
+};
+
+/* Steering modes (rc_params.steer_mode): what MANUAL_CONTROL y (and rc_command.steer) means. */
+enum rc_steer_mode {
+    RC_STEER_YAW_RATE = 0, /* yaw-rate reference, +-yaw_rate_max_rad_s; stick centred holds heading */
+    RC_STEER_LATERAL = 1   /* the thesis's lateral joint angle reference, +-lateral_max_rad */
 };
 
 /* Why the last command was refused (rc_outputs.command_status). */
 enum rc_command_status {
     RC_CMD_OK = 0,
     RC_CMD_NOT_FINITE = 1,    /* a NaN or infinite field */
-    RC_CMD_OUT_OF_RANGE = 2,  /* speed or lateral reference beyond params limits */
+    RC_CMD_OUT_OF_RANGE = 2,  /* speed or steering reference beyond params limits */
     RC_CMD_NOT_CALIBRATED = 3, /* arming asked for while the gyros are still calibrating */
     RC_CMD_LOW_VOLTAGE = 4     /* arming asked for after the pack's low-voltage stop */
 };
@@ -66,7 +82,7 @@ typedef struct {
     uint8_t mode;              /* enum rc_mode */
     uint8_t command_status;    /* enum rc_command_status of the last command */
     uint8_t saturated;         /* 1 when the current limit clipped this tick's demand */
-    uint8_t pad;
+    uint8_t calib_state;       /* enum rc_calib_state */
     float speed_mps;           /* estimated shell-centre speed along the heading, m/s */
     float accel_mps2;          /* estimated acceleration along the heading, m/s^2 */
     float forward_rad;         /* estimated pendulum-assembly forward angle (world), rad */
@@ -80,13 +96,18 @@ typedef struct {
     float lateral_ref_rad;     /* prefiltered lateral reference in force, rad */
     float pack_v;              /* pack voltage from the ADC, V */
     float pack_a;              /* pack current from the ADC, A (+ = discharge) */
+    float heading_rad;         /* integrated heading since calibration, rad (+ = left, CCW from
+                                  above; wrapped to +-pi; drifts with the gyro, no magnetometer) */
+    float yaw_rate_rad_s;      /* world yaw rate from the box gyro, rad/s (+ = left) */
+    float yaw_rate_ref_rad_s;  /* yaw-rate reference in force, rad/s (yaw_rate steering) */
+    float heading_ref_rad;     /* heading the loop holds, rad (yaw_rate steering) */
 } rc_outputs;
 
 /* Every gain and limit of the core. rc_params_default fills the tuned values. */
 typedef struct {
     /* timing */
     float tick_s;                  /* control period, s (nominal; dt is measured from t_us) */
-    float calibration_s;           /* boot gyro-offset averaging time, s (rover at rest) */
+    float calibration_s;           /* boot gyro-offset averaging time at rest, s */
     float failsafe_timeout_s;      /* command age that triggers failsafe, s */
     float still_speed_mps;         /* |speed| below which the rover counts as still, m/s */
     float still_time_s;            /* time still before failsafe disarms, s */
@@ -142,6 +163,31 @@ typedef struct {
      * refuses to arm until reset (latched: the pack recovers at rest, it is still empty) */
     float pack_low_v;              /* pack voltage limit, V (0 = off); above the pack's cut-off */
     float pack_low_s;              /* time below it before the stop, s (load sags are brief) */
+    /* boot calibration: the window restarts on motion beyond these (sensor noise is ~0.04 deg/s
+     * and ~3 mg rms at the DLPF's 44 Hz; a held rover at rest stays well inside) */
+    float calib_gyro_tol_dps;      /* |gyro - window's first sample|, deg/s */
+    float calib_accel_tol_g;       /* |accel - window's first sample| per axis, g */
+    float calib_joint_tol_rad;     /* joint motion from the window's start, rad */
+    /* joint hold while calibrating (both joints at their boot encoder position) */
+    float hold_kp;                 /* N m/rad */
+    float hold_kd;                 /* N m s/rad */
+    float hold_ki;                 /* N m/(rad s) */
+    /* differential-box accelerometer calibration from the unit's six-position procedure (on a
+     * fixture, before flight; PARAM_SET ACC_OFF_* and ACC_SCL_*): specific force =
+     * (reading - offset) / scale, per axis */
+    float accel_off_x, accel_off_y, accel_off_z; /* zero-g offsets, m/s^2 */
+    float accel_scl_x, accel_scl_y, accel_scl_z; /* sensitivity over nominal (1 = datasheet) */
+    /* steering: enum rc_steer_mode as a float (0 yaw_rate, 1 lateral) */
+    float steer_mode;
+    float yaw_rate_max_rad_s;      /* yaw rate at MANUAL_CONTROL y = +-1000, rad/s */
+    float yaw_curv_per_rad;        /* path curvature per rad of lateral joint angle, 1/m (plant) */
+    float head_kp;                 /* yaw-rate command per rad of heading error, 1/s */
+    float head_ki;                 /* lateral angle per rad s of heading error, rad/(rad s) */
+    float head_i_max_rad;          /* heading integral's lateral contribution limit, rad */
+    float yaw_min_speed_mps;       /* below |speed| this the heading loop lets go, m/s */
+    float steer_lat_rate_max;      /* lateral reference slew limit under yaw_rate steering, rad/s */
+    float lat_kv;                  /* lateral lean per rad/s of shell roll rate, rad s (damps the
+                                      ball's sideways rolling across a slope; yaw_rate steering) */
 } rc_params;
 
 /* The whole state of the core. Opaque to callers; sizeof is part of the ABI. */
@@ -158,16 +204,22 @@ typedef struct {
     uint32_t last_tick_us;
     float still_s;
     float cmd_speed_mps;
-    float cmd_lateral_rad;
+    float cmd_steer;            /* rc_command.steer in force (rad/s or rad by steer_mode) */
     /* calibration */
     uint32_t calib_n;
     float calib_sum_diff[3];
     float calib_sum_pend[3];
     float gyro_bias_diff[3];    /* rad/s */
     float gyro_bias_pend[3];    /* rad/s */
-    float calib_sum_acc[3];     /* differential accelerometer sums, LSB */
-    float accel_bias_diff[3];   /* differential accelerometer zero error, m/s^2 */
+    float calib_sum_acc[3];     /* differential accelerometer sums, LSB (the tilt at rest) */
     float calib_elapsed_s;
+    int16_t calib_ref_gyro[6];  /* window's first sample: box gyro, pendulum gyro, LSB */
+    int16_t calib_ref_acc[3];   /* window's first box accelerometer sample, LSB */
+    uint8_t calib_state;        /* enum rc_calib_state */
+    uint8_t joints_started;     /* 1 once the encoders have a previous sample */
+    float calib_ref_q[2];       /* joint angles at the window's start, rad (forward, lateral) */
+    float hold_int[2];          /* joint-hold integrals, N m */
+    float q_fwd;                /* forward joint angle from the encoders since boot, rad */
     /* estimator */
     float theta;                /* forward world angle, rad */
     float theta_rate;
@@ -177,6 +229,8 @@ typedef struct {
     float q_fwd_rate, q_lat_rate, q_lat;
     float speed, accel;
     float roll_rate;
+    float yaw_rate;             /* world yaw rate, rad/s */
+    float heading;              /* integrated heading, rad (wrapped) */
     float acc_f[3];             /* low-passed specific force, differential IMU, m/s^2 */
     float up[3];                /* world up, unit vector in the differential-box frame */
     float pack_v, pack_a;
@@ -190,6 +244,9 @@ typedef struct {
     float lat_int;              /* rad s */
     float lat_rate_int;         /* N m */
     float forward_cmd;
+    float heading_ref;          /* held heading, rad (wrapped) */
+    float yaw_rate_ref;         /* yaw-rate reference after its slew, rad/s */
+    float head_int;             /* heading integral's lateral contribution, rad */
     /* pack protection */
     float low_v_s;              /* time the pack has read below pack_low_v, s */
     uint8_t low_voltage;        /* 1 once the low-voltage stop latched */
@@ -200,7 +257,8 @@ typedef struct {
 /* Operator references and arm state, as the radio side (rover_link) hands them to the core. */
 typedef struct {
     float speed_mps;    /* shell-centre speed reference along the heading, m/s */
-    float lateral_rad;  /* pendulum-to-shaft lateral angle reference, rad (+ = towards +y) */
+    float steer;        /* steer_mode yaw_rate: yaw-rate reference, rad/s (+ = left);
+                           steer_mode lateral: lateral joint angle reference, rad (+ = +y) */
     uint8_t arm;        /* 1 = armed requested, 0 = disarm */
     uint8_t pad[3];
 } rc_command;

@@ -137,7 +137,7 @@ typedef struct {
     int16_t param_single;       /* index of a requested/set parameter to send, -1: none */
     uint16_t ack_command;
     float speed_ref;            /* the last MANUAL_CONTROL's references */
-    float lateral_ref;
+    float steer_ref;            /* MANUAL_CONTROL y in steer units (rc_command.steer) */
     uint32_t last_gcs_heartbeat_us;
     uint32_t next_due_us[RC_LINK_STREAM_COUNT];
     uint32_t frames_ok;         /* frames received with a good CRC */
@@ -150,7 +150,6 @@ typedef struct {
     uint32_t sign_skipped;      /* ... unchecked: the tick's checks_per_tick were used up */
     rc_link_signing signing;
     float charge_mah;           /* pack charge drawn since boot, mAh (BATTERY_STATUS) */
-    float heading_rad;          /* integrated yaw (ATTITUDE; drifts, no magnetometer) */
     float shell_angle_rad;      /* integrated shell spin about the shaft (ATTITUDE pitch) */
     uint32_t last_tx_us;
     uint8_t tx_started;

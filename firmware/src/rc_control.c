@@ -12,6 +12,14 @@
  * (Omega_pendulum), weighted by Kw2 and Kw3, are added to it; a rate PI turns it into joint
  * torque, with the lateral weight torque fed forward.
  *
+ * Steering (rc_params.steer_mode). Lateral: the operator's reference is the joint angle, as in
+ * the thesis. Yaw rate (the default): the operator asks for a yaw rate; its integral is the
+ * heading to hold, and a heading PI turns (reference rate + kp x heading error) into a lateral
+ * joint angle through the plant's own law, yaw rate = speed x curvature, curvature =
+ * yaw_curv_per_rad x lateral angle; the integral finds the lean that cancels a slope's pull.
+ * Below yaw_min_speed_mps the rover cannot turn by leaning: the loop lets go and re-captures
+ * the heading it has. Reversing flips the lean for the same turn (the speed's sign).
+ *
  * Mixing (figure 5.25): motor 1 drives forward + lateral, motor 2 forward - lateral, so the
  * common current makes forward torque and the difference lateral torque. Forward has priority
  * for the current budget; integrators stop while the limit clips (anti-windup).
@@ -59,6 +67,9 @@ void rc_ctl_reset(rc_ctx *c) {
     c->v_slew = c->v_ref = c->speed;
     c->a_ref = 0.0f;
     c->lat_ref = c->q_lat;
+    c->heading_ref = c->heading;
+    c->yaw_rate_ref = 0.0f;
+    c->head_int = 0.0f;
     c->speed_int = 0.0f;
     c->lat_int = 0.0f;
     c->lat_rate_int = 0.0f;
@@ -70,7 +81,68 @@ static float slew(float x, float target, float rate, float dt) {
     return x + rc_clampf(target - x, -step, step);
 }
 
-void rc_ctl_step(rc_ctx *c, float speed_cmd, float lateral_cmd, float dt, rc_outputs *out) {
+/* Joint currents from the two joint torques: forward first, lateral gets the headroom left.
+ * Sets the saturation flags of each axis. */
+static void mix_currents(const rc_params *p, float tau_f, float tau_l, rc_outputs *out, int *sat_f,
+                int *sat_l) {
+    const float lim = p->current_limit_a;
+    const float inv2 = 0.5f / p->torque_per_amp;
+    const float ic_raw = tau_f * inv2, id_raw = tau_l * inv2;
+    const float ic = rc_clampf(ic_raw, -lim, lim);
+    const float room = lim - rc_absf(ic);
+    const float id = rc_clampf(id_raw, -room, room);
+    *sat_f = ic != ic_raw;
+    *sat_l = id != id_raw;
+    out->current_a[0] = rc_clampf(ic + id, -lim, lim); /* the sum may round one ulp over */
+    out->current_a[1] = rc_clampf(ic - id, -lim, lim);
+}
+
+void rc_ctl_hold(rc_ctx *c, float dt, rc_outputs *out) {
+    const rc_params *p = &c->p;
+    const float q[2] = {c->q_fwd, c->q_lat}, w[2] = {c->q_fwd_rate, c->q_lat_rate};
+    float tau[2];
+    for (int k = 0; k < 2; ++k) tau[k] = -(p->hold_kp * q[k] + p->hold_kd * w[k] + c->hold_int[k]);
+    int sat_f, sat_l;
+    mix_currents(p, tau[0], tau[1], out, &sat_f, &sat_l);
+    const int sat[2] = {sat_f, sat_l};
+    for (int k = 0; k < 2; ++k) {
+        if (!sat[k]) c->hold_int[k] += p->hold_ki * q[k] * dt;
+    }
+    out->saturated = (uint8_t)(sat_f || sat_l);
+}
+
+/* Yaw-rate steering: the lateral joint angle that turns at the reference rate and holds the
+ * heading (see the file comment). */
+static float heading_loop(rc_ctx *c, float yaw_rate_cmd, float dt) {
+    const rc_params *p = &c->p;
+    c->yaw_rate_ref = yaw_rate_cmd;
+    const float v = c->speed;
+    if (rc_absf(v) < p->yaw_min_speed_mps) {
+        /* too slow to turn by leaning: a turn asked for now starts from where the rover
+         * points; with the stick centred the held heading stays, to be regained on moving */
+        if (yaw_rate_cmd != 0.0f) c->heading_ref = c->heading;
+        return 0.0f;
+    }
+    c->heading_ref = rc_wrap_pi(c->heading_ref + yaw_rate_cmd * dt);
+    const float e = rc_wrap_pi(c->heading_ref - c->heading);
+    const float want = yaw_rate_cmd + p->head_kp * e; /* rad/s */
+    /* the lean's authority grows with speed; below 3 x yaw_min_speed_mps the inversion would
+     * ask for more lean than helps, so it is taken at that speed */
+    const float v_floor = 3.0f * p->yaw_min_speed_mps;
+    const float v_eff = rc_absf(v) > v_floor ? v : (v > 0.0f ? v_floor : -v_floor);
+    /* the ball also rolls sideways (a slope pulls it downhill): lean against that roll, as
+     * the speed loop leans against the forward speed; roll rate > 0 moves the centre right */
+    /* Measured in the twin, not derived: this damping steadies the sideways roll across a
+     * slope and on the way down, but with the pendulum pitched forward to climb it feeds the
+     * roll-yaw wobble, so it fades out as the pendulum leans forward (gone at 17 deg). */
+    const float kv = p->lat_kv * rc_clampf(1.0f - c->theta / 0.3f, 0.0f, 1.0f);
+    const float lat = want / (p->yaw_curv_per_rad * v_eff) + c->head_int + kv * c->roll_rate;
+    c->head_int = rc_clampf(c->head_int + p->head_ki * e * dt * (v > 0.0f ? 1.0f : -1.0f),
+                            -p->head_i_max_rad, p->head_i_max_rad);
+    return rc_clampf(lat, -p->lateral_max_rad, p->lateral_max_rad);
+}
+
+void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outputs *out) {
     const rc_params *p = &c->p;
 
     /* reference prefilter */
@@ -79,7 +151,12 @@ void rc_ctl_step(rc_ctx *c, float speed_cmd, float lateral_cmd, float dt, rc_out
     c->v_ref = rc_lowpass(c->v_ref, c->v_slew, dt, p->jerk_tau_s);
     c->a_ref = (c->v_ref - v_ref_prev) / dt;
     const float lat_prev = c->lat_ref;
-    c->lat_ref = slew(c->lat_ref, lateral_cmd, p->lateral_rate_max, dt);
+    if (rc_steer_is_lateral(p)) {
+        c->lat_ref = slew(c->lat_ref, steer_cmd, p->lateral_rate_max, dt);
+    } else {
+        const float lat_cmd = heading_loop(c, steer_cmd, dt);
+        c->lat_ref = slew(c->lat_ref, lat_cmd, p->steer_lat_rate_max, dt);
+    }
     const float lat_ref_rate = (c->lat_ref - lat_prev) / dt;
 
     /* forward speed loop -> pendulum angle command */
@@ -106,14 +183,9 @@ void rc_ctl_step(rc_ctx *c, float speed_cmd, float lateral_cmd, float dt, rc_out
                         c->lat_rate_int;
 
     /* mixing and saturation: forward first, lateral gets the headroom left */
-    const float lim = p->current_limit_a;
-    const float inv2 = 0.5f / p->torque_per_amp;
-    const float ic_raw = tau_f * inv2, id_raw = tau_l * inv2;
-    const float ic = rc_clampf(ic_raw, -lim, lim);
-    const float room = lim - rc_absf(ic);
-    const float id = rc_clampf(id_raw, -room, room);
-    const int sat_f = (ic != ic_raw) || (cmd != unsat);
-    const int sat_l = (id != id_raw);
+    int sat_f, sat_l;
+    mix_currents(p, tau_f, tau_l, out, &sat_f, &sat_l);
+    sat_f = sat_f || (cmd != unsat);
 
     /* integrators, frozen while their output is clipped in the integrating direction */
     const float di = fki * p->speed_ki * e * dt;
@@ -126,7 +198,5 @@ void rc_ctl_step(rc_ctx *c, float speed_cmd, float lateral_cmd, float dt, rc_out
                                     -p->lat_i_max_nm, p->lat_i_max_nm);
     }
 
-    out->current_a[0] = rc_clampf(ic + id, -lim, lim); /* the sum may round one ulp over */
-    out->current_a[1] = rc_clampf(ic - id, -lim, lim);
     out->saturated = (uint8_t)(sat_f || sat_l);
 }

@@ -49,7 +49,7 @@ void rc_params_default(rc_params *p) {
     p->speed_err_scale = 1.0f;
     p->speed_derr_scale = 2.0f;
     p->accel_ff_rad_per_mps2 = 0.31f;
-    p->forward_cmd_max_rad = 0.6f;
+    p->forward_cmd_max_rad = 1.0f; /* 57 deg: holding on 16 deg needs 50 (README, slopes) */
     p->speed_i_max_rad = 0.8f;
 
     p->fwd_kp = 40.0f;
@@ -68,6 +68,32 @@ void rc_params_default(rc_params *p) {
      * 3.55 V of the ground station's 10 % critical warning, so the operator hears first */
     p->pack_low_v = 26.4f;
     p->pack_low_s = 2.0f;
+
+    p->calib_gyro_tol_dps = 1.0f;
+    p->calib_accel_tol_g = 0.03f;
+    p->calib_joint_tol_rad = 0.005f;
+    /* the rigid rover's rolling mode on a slope loads the joint with up to ~14 N m at 15 deg:
+     * 200 N m/rad keeps the joint within 4 deg, the integral returns it to the boot angle */
+    p->hold_kp = 200.0f;
+    p->hold_kd = 12.0f;
+    p->hold_ki = 200.0f;
+
+    p->accel_scl_x = p->accel_scl_y = p->accel_scl_z = 1.0f;
+
+    p->steer_mode = (float)RC_STEER_YAW_RATE;
+    p->yaw_rate_max_rad_s = 45.0f * RC_DEG2RAD;
+    /* the twin's steady turn: 2.58 m radius at 10 deg lateral, so 2.2 1/m per rad */
+    p->yaw_curv_per_rad = 2.2f;
+    p->head_kp = 2.0f;
+    p->head_ki = 0.5f;
+    p->head_i_max_rad = 0.3f;
+    p->yaw_min_speed_mps = 0.1f;
+    p->steer_lat_rate_max = 0.6f;
+    p->lat_kv = 0.25f;
+}
+
+float rc_steer_full_scale(const rc_params *p) {
+    return p->steer_mode >= 0.5f ? p->lateral_max_rad : p->yaw_rate_max_rad_s;
 }
 
 static int positive(float x) { return isfinite(x) && x > 0.0f; }
@@ -88,11 +114,19 @@ int rc_params_valid(const rc_params *p) {
         p->current_limit_a, p->gyro_lsb_per_dps, p->accel_lsb_per_g, p->pack_divider,
         p->current_v_per_a, p->tilt_tau_s, p->accel_max_mps2, p->lateral_rate_max,
         p->speed_err_scale, p->speed_derr_scale, p->failsafe_timeout_s,
+        p->calib_gyro_tol_dps, p->calib_accel_tol_g, p->calib_joint_tol_rad,
+        p->yaw_rate_max_rad_s, p->yaw_curv_per_rad, p->yaw_min_speed_mps, p->steer_lat_rate_max,
+        p->accel_scl_x, p->accel_scl_y, p->accel_scl_z,
     };
     for (unsigned k = 0; k < sizeof must_be_positive / sizeof must_be_positive[0]; ++k) {
         if (!positive(must_be_positive[k])) return 0;
     }
-    return p->calibration_s >= 0.0f && p->pack_low_v >= 0.0f && p->pack_low_s >= 0.0f;
+    const int steer_ok = p->steer_mode == (float)RC_STEER_YAW_RATE ||
+                         p->steer_mode == (float)RC_STEER_LATERAL;
+    return steer_ok && p->calibration_s >= 0.0f && p->pack_low_v >= 0.0f &&
+           p->pack_low_s >= 0.0f && p->hold_kp >= 0.0f && p->hold_kd >= 0.0f &&
+           p->hold_ki >= 0.0f && p->head_kp >= 0.0f && p->head_ki >= 0.0f &&
+           p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f;
 }
 
 int rc_init(rc_ctx *ctx, const rc_params *p) {
@@ -100,16 +134,17 @@ int rc_init(rc_ctx *ctx, const rc_params *p) {
     memset(ctx, 0, sizeof *ctx);
     ctx->p = *p;
     ctx->mode = RC_MODE_CALIBRATING;
+    ctx->calib_state = RC_CAL_COLLECTING;
     return 0;
 }
 
 int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
     const rc_params *p = &ctx->p;
     int status = RC_CMD_OK;
-    if (!isfinite(cmd->speed_mps) || !isfinite(cmd->lateral_rad)) {
+    if (!isfinite(cmd->speed_mps) || !isfinite(cmd->steer)) {
         status = RC_CMD_NOT_FINITE;
     } else if (fabsf(cmd->speed_mps) > p->speed_max_mps ||
-               fabsf(cmd->lateral_rad) > p->lateral_max_rad) {
+               fabsf(cmd->steer) > rc_steer_full_scale(p)) {
         status = RC_CMD_OUT_OF_RANGE;
     } else if (cmd->arm && ctx->mode == RC_MODE_CALIBRATING) {
         status = RC_CMD_NOT_CALIBRATED;
@@ -120,7 +155,7 @@ int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
     if (status != RC_CMD_OK) return status;
 
     ctx->cmd_speed_mps = cmd->speed_mps;
-    ctx->cmd_lateral_rad = cmd->lateral_rad;
+    ctx->cmd_steer = cmd->steer;
     ctx->last_command_us = now_us;
     ctx->have_command = 1;
     if (!cmd->arm) {
@@ -164,6 +199,11 @@ static void fill_estimates(const rc_ctx *c, rc_outputs *out) {
     out->lateral_ref_rad = c->lat_ref;
     out->pack_v = c->pack_v;
     out->pack_a = c->pack_a;
+    out->heading_rad = c->heading;
+    out->yaw_rate_rad_s = c->yaw_rate;
+    out->yaw_rate_ref_rad_s = c->yaw_rate_ref;
+    out->heading_ref_rad = c->heading_ref;
+    out->calib_state = c->calib_state;
 }
 
 void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
@@ -179,10 +219,11 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
     rc_est_adc(ctx, in);
 
     if (ctx->mode == RC_MODE_CALIBRATING) {
-        rc_est_calibrate(ctx, in, dt);
-        if (ctx->calib_elapsed_s + 0.5f * dt >= p->calibration_s) {
+        if (rc_est_calibrate(ctx, in, dt)) {
             ctx->mode = RC_MODE_DISARMED;
             rc_est_update(ctx, in, dt);
+        } else {
+            rc_ctl_hold(ctx, dt, out); /* keep the rover one rigid body until it rests */
         }
     } else {
         rc_est_update(ctx, in, dt);
@@ -196,7 +237,7 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
         ctx->still_s = 0.0f;
     }
     if (ctx->mode == RC_MODE_ARMED) {
-        rc_ctl_step(ctx, ctx->cmd_speed_mps, ctx->cmd_lateral_rad, dt, out);
+        rc_ctl_step(ctx, ctx->cmd_speed_mps, ctx->cmd_steer, dt, out);
     } else if (ctx->mode == RC_MODE_FAILSAFE) {
         rc_ctl_step(ctx, 0.0f, 0.0f, dt, out);
         ctx->still_s = fabsf(ctx->speed) < p->still_speed_mps ? ctx->still_s + dt : 0.0f;

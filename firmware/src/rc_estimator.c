@@ -22,29 +22,6 @@
 
 #include "rc_internal.h"
 
-/* Boot calibration, rover at rest with the motors off: the pendulum hangs straight down, so
- * the box is level, the mean gyro reading is its offset and the mean accelerometer reading
- * minus 1 g up is the accelerometer's own zero error (the MPU-6050's +-50 mg is 3 deg). */
-void rc_est_calibrate(rc_ctx *c, const rc_inputs *in, float dt) {
-    for (int k = 0; k < 3; ++k) {
-        c->calib_sum_diff[k] += (float)in->gyro_diff[k];
-        c->calib_sum_pend[k] += (float)in->gyro_pend[k];
-        c->calib_sum_acc[k] += (float)in->accel_diff[k];
-    }
-    c->calib_n += 1u;
-    c->calib_elapsed_s += dt;
-    if (c->calib_elapsed_s + 0.5f * dt >= c->p.calibration_s) {
-        const float inv = 1.0f / (float)c->calib_n;
-        const float g_scale = RC_DEG2RAD / c->p.gyro_lsb_per_dps;
-        const float a_scale = RC_G0 / c->p.accel_lsb_per_g;
-        for (int k = 0; k < 3; ++k) {
-            c->gyro_bias_diff[k] = c->calib_sum_diff[k] * inv * g_scale;
-            c->gyro_bias_pend[k] = c->calib_sum_pend[k] * inv * g_scale;
-            c->accel_bias_diff[k] = c->calib_sum_acc[k] * inv * a_scale - (k == 2 ? RC_G0 : 0.0f);
-        }
-    }
-}
-
 /* a - b for free-running int32 counters, correct across the wrap (two's complement) */
 static int32_t wrap_diff(int32_t a, int32_t b) { return (int32_t)((uint32_t)a - (uint32_t)b); }
 
@@ -65,31 +42,133 @@ static void normalise(float v[3]) {
     }
 }
 
+/* Encoder joint angles and rates, in every mode. Integer arithmetic on the counts: the
+ * counters grow without bound as the shell rolls (a float loses counts after ~0.5 km) and wrap
+ * after ~21 km; differences of int32 counts, taken with unsigned wrap-around, stay exact. The
+ * lateral joint angle is the bounded difference m1 - m2. Returns the raw forward joint rate. */
+static float joints_update(rc_ctx *c, const rc_inputs *in, float dt) {
+    const rc_params *p = &c->p;
+    const float k_joint = 2.0f * RC_PI / p->counts_per_turn * (0.5f / p->gear_ratio);
+    const float q_l = (float)wrap_diff(in->encoder[0], in->encoder[1]) * k_joint;
+    if (!c->joints_started) {
+        c->enc_prev[0] = in->encoder[0];
+        c->enc_prev[1] = in->encoder[1];
+        c->q_lat_prev = q_l;
+        c->joints_started = 1;
+    }
+    const int32_t d1 = wrap_diff(in->encoder[0], c->enc_prev[0]);
+    const int32_t d2 = wrap_diff(in->encoder[1], c->enc_prev[1]);
+    c->enc_prev[0] = in->encoder[0];
+    c->enc_prev[1] = in->encoder[1];
+    const float dq_f = (float)(d1 + d2) * k_joint;
+    c->q_fwd += dq_f;
+    const float q_f_rate = dq_f / dt;
+    const float q_l_rate = (q_l - c->q_lat_prev) / dt;
+    c->q_lat_prev = q_l;
+    c->q_lat = q_l;
+    c->q_fwd_rate = rc_lowpass(c->q_fwd_rate, q_f_rate, dt, p->rate_tau_s);
+    c->q_lat_rate = rc_lowpass(c->q_lat_rate, q_l_rate, dt, p->rate_tau_s);
+    return q_f_rate;
+}
+
+/* The box accelerometer's specific force, m/s^2, through the unit's stored calibration. */
+static void accel_calibrated(const rc_params *p, const int16_t raw[3], float f[3]) {
+    const float a_scale = RC_G0 / p->accel_lsb_per_g;
+    f[0] = ((float)raw[0] * a_scale - p->accel_off_x) / p->accel_scl_x;
+    f[1] = ((float)raw[1] * a_scale - p->accel_off_y) / p->accel_scl_y;
+    f[2] = ((float)raw[2] * a_scale - p->accel_off_z) / p->accel_scl_z;
+}
+
+static void calib_restart(rc_ctx *c, const rc_inputs *in, uint8_t why) {
+    for (int k = 0; k < 3; ++k) {
+        c->calib_sum_diff[k] = c->calib_sum_pend[k] = c->calib_sum_acc[k] = 0.0f;
+        c->calib_ref_gyro[k] = in->gyro_diff[k];
+        c->calib_ref_gyro[3 + k] = in->gyro_pend[k];
+        c->calib_ref_acc[k] = in->accel_diff[k];
+    }
+    c->calib_ref_q[0] = c->q_fwd;
+    c->calib_ref_q[1] = c->q_lat;
+    c->calib_n = 0u;
+    c->calib_elapsed_s = 0.0f;
+    c->calib_state = why;
+}
+
+static int beyond(int16_t a, int16_t b, float tol) { return rc_absf((float)a - (float)b) > tol; }
+
+/* What moved since the window's first sample, or RC_CAL_COLLECTING when nothing did. */
+static uint8_t calib_motion(const rc_ctx *c, const rc_inputs *in) {
+    const rc_params *p = &c->p;
+    const float g_tol = p->calib_gyro_tol_dps * p->gyro_lsb_per_dps;
+    const float a_tol = p->calib_accel_tol_g * p->accel_lsb_per_g;
+    for (int k = 0; k < 3; ++k) {
+        if (beyond(in->gyro_diff[k], c->calib_ref_gyro[k], g_tol) ||
+            beyond(in->gyro_pend[k], c->calib_ref_gyro[3 + k], g_tol)) {
+            return RC_CAL_GYRO_MOVED;
+        }
+    }
+    for (int k = 0; k < 3; ++k) {
+        if (beyond(in->accel_diff[k], c->calib_ref_acc[k], a_tol)) return RC_CAL_ACCEL_MOVED;
+    }
+    if (rc_absf(c->q_fwd - c->calib_ref_q[0]) > p->calib_joint_tol_rad ||
+        rc_absf(c->q_lat - c->calib_ref_q[1]) > p->calib_joint_tol_rad) {
+        return RC_CAL_JOINT_MOVED;
+    }
+    return RC_CAL_COLLECTING;
+}
+
+/* Boot calibration. The motors hold both joints (rc_ctl_hold), so the rover is one rigid body;
+ * on a slope it rolls until its centre of mass is over the contact and then rests, box tilted
+ * (on 11 deg by about 30 deg). Only a window of calibration_s with no motion counts: its mean
+ * gyro readings are the offsets, and its mean specific force, less the unit's stored
+ * accelerometer offsets, is exactly the world up in the box frame, so the tilt starts right
+ * on any slope (no level assumption). Any motion restarts the window and says what moved. */
+int rc_est_calibrate(rc_ctx *c, const rc_inputs *in, float dt) {
+    const rc_params *p = &c->p;
+    (void)joints_update(c, in, dt);
+    if (c->calib_n == 0u) {
+        calib_restart(c, in, c->calib_state);
+    } else {
+        const uint8_t moved = calib_motion(c, in);
+        if (moved != RC_CAL_COLLECTING) calib_restart(c, in, moved);
+    }
+    for (int k = 0; k < 3; ++k) {
+        c->calib_sum_diff[k] += (float)in->gyro_diff[k];
+        c->calib_sum_pend[k] += (float)in->gyro_pend[k];
+        c->calib_sum_acc[k] += (float)in->accel_diff[k];
+    }
+    c->calib_n += 1u;
+    c->calib_elapsed_s += dt;
+    if (c->calib_elapsed_s + 0.5f * dt < p->calibration_s) return 0;
+
+    const float inv = 1.0f / (float)c->calib_n;
+    const float g_scale = RC_DEG2RAD / p->gyro_lsb_per_dps;
+    const float a_scale = RC_G0 / p->accel_lsb_per_g;
+    const float off[3] = {p->accel_off_x, p->accel_off_y, p->accel_off_z};
+    const float scl[3] = {p->accel_scl_x, p->accel_scl_y, p->accel_scl_z};
+    for (int k = 0; k < 3; ++k) {
+        c->gyro_bias_diff[k] = c->calib_sum_diff[k] * inv * g_scale;
+        c->gyro_bias_pend[k] = c->calib_sum_pend[k] * inv * g_scale;
+        c->acc_f[k] = c->up[k] = (c->calib_sum_acc[k] * inv * a_scale - off[k]) / scl[k];
+    }
+    normalise(c->up);
+    c->est_started = 1;
+    c->heading = 0.0f;
+    c->calib_state = RC_CAL_DONE;
+    return 1;
+}
+
 void rc_est_update(rc_ctx *c, const rc_inputs *in, float dt) {
     const rc_params *p = &c->p;
     const float g_scale = RC_DEG2RAD / p->gyro_lsb_per_dps;
-    const float a_scale = RC_G0 / p->accel_lsb_per_g;
     float g[3], f[3];
-    for (int k = 0; k < 3; ++k) {
-        g[k] = (float)in->gyro_diff[k] * g_scale - c->gyro_bias_diff[k];
-        f[k] = (float)in->accel_diff[k] * a_scale - c->accel_bias_diff[k];
-    }
-    /* Encoder arithmetic in integers: the counters grow without bound as the shell rolls (a
-     * float loses counts after ~0.5 km) and wrap after ~21 km; differences of int32 counts,
-     * taken with unsigned wrap-around, stay exact. The lateral joint angle is the bounded
-     * difference m1 - m2. */
-    const float k_joint = 2.0f * RC_PI / p->counts_per_turn * (0.5f / p->gear_ratio);
-    const float q_l = (float)wrap_diff(in->encoder[0], in->encoder[1]) * k_joint;
-
+    accel_calibrated(p, in->accel_diff, f);
+    for (int k = 0; k < 3; ++k) g[k] = (float)in->gyro_diff[k] * g_scale - c->gyro_bias_diff[k];
     if (!c->est_started) {
         for (int k = 0; k < 3; ++k) {
             c->up[k] = f[k];
             c->acc_f[k] = f[k];
         }
         normalise(c->up);
-        c->enc_prev[0] = in->encoder[0];
-        c->enc_prev[1] = in->encoder[1];
-        c->q_lat_prev = q_l;
         c->est_started = 1;
     }
     float *u = c->up;
@@ -113,21 +192,21 @@ void rc_est_update(rc_ctx *c, const rc_inputs *in, float dt) {
                          u[0] * fw[1] - u[1] * fw[0]};
 
     /* encoders: joint rates; speed from the shell's spin on the left axis */
-    const int32_t d1 = wrap_diff(in->encoder[0], c->enc_prev[0]);
-    const int32_t d2 = wrap_diff(in->encoder[1], c->enc_prev[1]);
-    c->enc_prev[0] = in->encoder[0];
-    c->enc_prev[1] = in->encoder[1];
-    const float q_f_rate = (float)(d1 + d2) * k_joint / dt;
-    const float q_l_rate = (q_l - c->q_lat_prev) / dt;
-    c->q_lat_prev = q_l;
-    c->q_lat = q_l;
-    c->q_fwd_rate = rc_lowpass(c->q_fwd_rate, q_f_rate, dt, p->rate_tau_s);
-    c->q_lat_rate = rc_lowpass(c->q_lat_rate, q_l_rate, dt, p->rate_tau_s);
+    const float q_f_rate = joints_update(c, in, dt);
+    const float q_l = c->q_lat;
     const float spin_left = g[0] * lf[0] + (g[1] + q_f_rate) * lf[1] + g[2] * lf[2];
     const float v_prev = c->speed;
     c->speed = rc_lowpass(c->speed, p->shell_radius_m * spin_left, dt, p->rate_tau_s);
     c->accel = rc_lowpass(c->accel, (c->speed - v_prev) / dt, dt, p->accel_tau_s);
-    const float yaw_rate = g[0] * u[0] + g[1] * u[1] + g[2] * u[2];
+    /* The heading is that of forward = shaft x up. In the (forward, shaft, up) basis the box
+     * rate is a f + b s + y u, and only y turns the heading; the shaft is the box's y axis
+     * and leans by s.u = u[1], so y = (g.u - g[1] u[1]) / (1 - u[1]^2). (g.u alone would
+     * count the pendulum's forward swing, b, as a turn whenever the shaft leans, as it does
+     * across a slope.) */
+    const float cu = 1.0f - u[1] * u[1];
+    const float yaw_rate = (g[0] * u[0] + g[2] * u[2]) / (cu > 1e-3f ? cu : 1e-3f);
+    c->yaw_rate = yaw_rate;
+    c->heading = rc_wrap_pi(c->heading + yaw_rate * dt);
 
     /* accelerometer correction, shell acceleration (forward + centripetal) removed */
     const float a_fw = c->accel, a_lf = c->speed * yaw_rate;

@@ -14,6 +14,13 @@ static inline float rc_clampf(float x, float lo, float hi) {
 
 static inline float rc_absf(float x) { return x < 0.0f ? -x : x; }
 
+/* x wrapped to [-pi, pi), for angles that are integrated without bound (heading). */
+static inline float rc_wrap_pi(float x) {
+    while (x >= RC_PI) x -= 2.0f * RC_PI;
+    while (x < -RC_PI) x += 2.0f * RC_PI;
+    return x;
+}
+
 /* First-order low-pass step: y += (x - y) * dt / (tau + dt); tau <= 0 passes x through. */
 static inline float rc_lowpass(float y, float x, float dt, float tau) {
     return tau > 0.0f ? y + (x - y) * (dt / (tau + dt)) : x;
@@ -27,8 +34,13 @@ int rc_params_valid(const rc_params *p);
  * timer. */
 int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us);
 
-/* Estimator (rc_estimator.c). */
-void rc_est_calibrate(rc_ctx *c, const rc_inputs *in, float dt);
+/* Full scale of rc_command.steer under p's steer_mode: rad/s (yaw rate) or rad (lateral). */
+float rc_steer_full_scale(const rc_params *p);
+
+static inline int rc_steer_is_lateral(const rc_params *p) { return p->steer_mode >= 0.5f; }
+
+/* Estimator (rc_estimator.c). rc_est_calibrate returns 1 on the tick calibration completes. */
+int rc_est_calibrate(rc_ctx *c, const rc_inputs *in, float dt);
 void rc_est_update(rc_ctx *c, const rc_inputs *in, float dt);
 void rc_est_adc(rc_ctx *c, const rc_inputs *in); /* pack V and I, in every mode */
 
@@ -37,6 +49,8 @@ void rc_fuzzy_gains(float e_norm, float de_norm, float *kp, float *ki, float *kd
 
 /* Controllers (rc_control.c): reference prefilter, speed and lateral loops, mixing. */
 void rc_ctl_reset(rc_ctx *c);
-void rc_ctl_step(rc_ctx *c, float speed_cmd, float lateral_cmd, float dt, rc_outputs *out);
+void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outputs *out);
+/* Joint hold while calibrating: both joints at their boot encoder angles. */
+void rc_ctl_hold(rc_ctx *c, float dt, rc_outputs *out);
 
 #endif

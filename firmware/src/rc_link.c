@@ -8,6 +8,17 @@
 #include "rc_link_sha256.h"
 #include "rover_link.h"
 
+/* The parameter table lives in flash on the AVR (68 entries of 18 B would take 1.2 kB of the
+ * Mega's 8 kB RAM); every read goes through param_at. */
+#ifdef __AVR__
+#include <avr/pgmspace.h>
+#define RC_PARAM_FLASH PROGMEM
+#define rc_param_copy(dst, src, n) memcpy_P(dst, src, n)
+#else
+#define RC_PARAM_FLASH
+#define rc_param_copy(dst, src, n) memcpy(dst, src, n)
+#endif
+
 enum { RC_JOB_NONE = 0, RC_JOB_CHECK = 1, RC_JOB_SIGN = 2 }; /* rc_link_signing.job */
 
 #define MANUAL_FULL_SCALE 1000.0f
@@ -22,10 +33,10 @@ typedef struct {
 
 /* Read-only (R): the control period (the platform's timer sets it), the geometry, the drive
  * chain and the sensor scalings (the hardware's), the current limit (the ESCON's output
- * scaling is set from it at boot). Everything else is a tuning knob. */
+ * scaling is set from it at boot), the steering mode (it changes what the stick means). Everything else is a tuning knob. */
 #define P(n, field) {n, (uint8_t)(offsetof(rc_params, field) / sizeof(float)), 1}
 #define R(n, field) {n, (uint8_t)(offsetof(rc_params, field) / sizeof(float)), 0}
-static const param_entry PARAMS[] = {
+static const param_entry PARAMS[] RC_PARAM_FLASH = {
     R("TICK_S", tick_s), P("CALIB_S", calibration_s), P("FS_TIMEOUT_S", failsafe_timeout_s),
     P("STILL_SPD", still_speed_mps), P("STILL_S", still_time_s),
     R("SHELL_R", shell_radius_m), R("GEAR_RATIO", gear_ratio), R("ENC_CPT", counts_per_turn),
@@ -46,6 +57,15 @@ static const param_entry PARAMS[] = {
     P("LAT_KW1", lat_kw1), P("LAT_KI", lat_ki), P("LAT_KW2", lat_kw2), P("LAT_KW3", lat_kw3),
     P("LAT_KR", lat_kr), P("LAT_KRI", lat_kri), P("LAT_I_MAX", lat_i_max_nm),
     P("PACK_LOW_V", pack_low_v), P("PACK_LOW_S", pack_low_s),
+    P("CAL_GYR_TOL", calib_gyro_tol_dps), P("CAL_ACC_TOL", calib_accel_tol_g),
+    P("CAL_JNT_TOL", calib_joint_tol_rad),
+    P("HOLD_KP", hold_kp), P("HOLD_KD", hold_kd), P("HOLD_KI", hold_ki),
+    P("ACC_OFF_X", accel_off_x), P("ACC_OFF_Y", accel_off_y), P("ACC_OFF_Z", accel_off_z),
+    P("ACC_SCL_X", accel_scl_x), P("ACC_SCL_Y", accel_scl_y), P("ACC_SCL_Z", accel_scl_z),
+    R("STEER_MODE", steer_mode), P("YAW_RATE_MAX", yaw_rate_max_rad_s),
+    P("YAW_CURV", yaw_curv_per_rad), P("HEAD_KP", head_kp), P("HEAD_KI", head_ki),
+    P("HEAD_I_MAX", head_i_max_rad), P("YAW_MIN_SPD", yaw_min_speed_mps),
+    P("STEER_LAT_RATE", steer_lat_rate_max), P("LAT_KV", lat_kv),
 };
 #undef P
 #undef R
@@ -53,18 +73,27 @@ static const param_entry PARAMS[] = {
 
 uint16_t rc_link_param_count(void) { return PARAM_COUNT; }
 
-static float *param_slot(rc_params *p, uint16_t i) { return (float *)(void *)p + PARAMS[i].index; }
+static param_entry param_at(uint16_t i) {
+    param_entry e;
+    rc_param_copy(&e, &PARAMS[i], sizeof e);
+    return e;
+}
+
+static float *param_slot(rc_params *p, uint16_t i) {
+    return (float *)(void *)p + param_at(i).index;
+}
 
 int rc_link_param_get(const rc_ctx *core, uint16_t i, char name[16], float *value) {
     if (i >= PARAM_COUNT) return 0;
-    memcpy(name, PARAMS[i].name, 16);
-    *value = ((const float *)(const void *)&core->p)[PARAMS[i].index];
+    const param_entry e = param_at(i);
+    memcpy(name, e.name, 16);
+    *value = ((const float *)(const void *)&core->p)[e.index];
     return 1;
 }
 
 static int param_find(const char id[16]) {
     for (uint16_t i = 0; i < PARAM_COUNT; ++i) {
-        if (strncmp(PARAMS[i].name, id, 16) == 0) return (int)i;
+        if (strncmp(param_at(i).name, id, 16) == 0) return (int)i;
     }
     return -1;
 }
@@ -237,7 +266,7 @@ static int send_command(rc_link *link, rc_ctx *core, uint32_t now_us) {
     rc_command c;
     memset(&c, 0, sizeof c);
     c.speed_mps = link->speed_ref;
-    c.lateral_rad = link->lateral_ref;
+    c.steer = link->steer_ref;
     c.arm = link->arm_requested;
     return rc_command_set(core, &c, now_us);
 }
@@ -254,7 +283,8 @@ static void on_manual_control(rc_link *link, rc_ctx *core, const mavlink_message
     const float x = rc_clampf((float)mc.x, -MANUAL_FULL_SCALE, MANUAL_FULL_SCALE);
     const float y = rc_clampf((float)mc.y, -MANUAL_FULL_SCALE, MANUAL_FULL_SCALE);
     link->speed_ref = enabled ? x * (MANUAL_SPEED_MPS / MANUAL_FULL_SCALE) : 0.0f;
-    link->lateral_ref = enabled ? y * (core->p.lateral_max_rad / MANUAL_FULL_SCALE) : 0.0f;
+    /* y = +-1000 is the steering full scale: the yaw-rate limit, or the lateral angle limit */
+    link->steer_ref = enabled ? y * (rc_steer_full_scale(&core->p) / MANUAL_FULL_SCALE) : 0.0f;
     link->have_manual = 1;
     (void)send_command(link, core, now_us);
 }
@@ -286,7 +316,7 @@ static void on_command_long(rc_link *link, rc_ctx *core, const mavlink_message_t
          * stream (whose arm level stays 1) from re-arming a rover that failsafe disarmed. */
         core->arm_latch = 0;
     } else {
-        link->speed_ref = link->lateral_ref = 0.0f;
+        link->speed_ref = link->steer_ref = 0.0f;
     }
     const int status = send_command(link, core, now_us);
     const int ok = status == RC_CMD_OK &&
@@ -309,7 +339,7 @@ static void on_param_set(rc_link *link, rc_ctx *core, const mavlink_message_t *m
     rc_params trial = core->p;
     *param_slot(&trial, (uint16_t)i) = ps.param_value;
     /* a read-only or unusable value is not taken: the reply carries the one in force */
-    if (PARAMS[i].writable && rc_params_valid(&trial)) core->p = trial;
+    if (param_at((uint16_t)i).writable && rc_params_valid(&trial)) core->p = trial;
     link->param_single = (int16_t)i;
 }
 

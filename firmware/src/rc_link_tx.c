@@ -60,12 +60,6 @@ static uint16_t sat16(uint32_t n) { return (uint16_t)(n > 65535u ? 65535u : n); 
 
 static int16_t centi(float x) { return (int16_t)lrintf(rc_clampf(x * 100.0f, -32767.0f, 32767.0f)); }
 
-static float wrap_pi(float a) {
-    while (a > RC_PI) a -= 2.0f * RC_PI;
-    while (a < -RC_PI) a += 2.0f * RC_PI;
-    return a;
-}
-
 static int send_heartbeat(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
     if (!room(tx, MAVLINK_MSG_ID_HEARTBEAT, MAVLINK_MSG_ID_HEARTBEAT_LEN)) return 0;
     static const uint8_t STATE[4] = {MAV_STATE_CALIBRATING, MAV_STATE_STANDBY, MAV_STATE_ACTIVE,
@@ -135,7 +129,8 @@ static int send_battery(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
 }
 
 /* The shell: roll = lean of the main shaft (from the estimator's up vector), pitch = its spin
- * angle about the shaft (wrapped), yaw = integrated heading (drifts: no magnetometer). */
+ * angle about the shaft (wrapped), yaw = the estimator's integrated heading (drifts: no
+ * magnetometer). */
 static int send_attitude(rc_link *l, tx_buffer *tx, const rc_ctx *c, const rc_outputs *o,
                          float yaw_rate, uint32_t now_us) {
     if (!room(tx, MAVLINK_MSG_ID_ATTITUDE, MAVLINK_MSG_ID_ATTITUDE_LEN)) return 0;
@@ -143,7 +138,7 @@ static int send_attitude(rc_link *l, tx_buffer *tx, const rc_ctx *c, const rc_ou
     a.time_boot_ms = now_us / 1000u;
     a.roll = asinf(rc_clampf(c->up[1], -1.0f, 1.0f));
     a.pitch = l->shell_angle_rad;
-    a.yaw = l->heading_rad;
+    a.yaw = o->heading_rad;
     a.rollspeed = o->shell_roll_rate;
     a.pitchspeed = o->speed_mps / c->p.shell_radius_m;
     a.yawspeed = yaw_rate;
@@ -274,15 +269,10 @@ uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_o
     }
     l->tx_started = 1;
     l->last_tx_us = now_us;
-    /* the box's yaw rate is the gyro's component on the world up (the box and the shell
-     * share the yaw) */
-    const float g_scale = RC_DEG2RAD / c->p.gyro_lsb_per_dps;
-    float yaw_rate = 0.0f;
-    for (int k = 0; k < 3; ++k) {
-        yaw_rate += ((float)in->gyro_diff[k] * g_scale - c->gyro_bias_diff[k]) * c->up[k];
-    }
-    l->heading_rad = wrap_pi(l->heading_rad + yaw_rate * dt);
-    l->shell_angle_rad = wrap_pi(l->shell_angle_rad + o->speed_mps / c->p.shell_radius_m * dt);
+    /* heading and yaw rate are the estimator's (rc_outputs), so the operator sees the very
+     * heading the yaw-rate loop holds */
+    const float yaw_rate = o->yaw_rate_rad_s;
+    l->shell_angle_rad = rc_wrap_pi(l->shell_angle_rad + o->speed_mps / c->p.shell_radius_m * dt);
     l->charge_mah += c->pack_a * dt * (1000.0f / 3600.0f);
 
     if (l->ack_pending && send_ack(l, &tx)) l->ack_pending = 0;

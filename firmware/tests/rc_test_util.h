@@ -93,7 +93,7 @@ static inline int rig_command(rig *r, float speed, float lateral, int arm) {
     rc_command c;
     memset(&c, 0, sizeof c);
     c.speed_mps = speed;
-    c.lateral_rad = lateral;
+    c.steer = lateral; /* rad/s or rad by p.steer_mode */
     c.arm = (uint8_t)arm;
     return rc_command_set(&r->ctx, &c, r->in.t_us);
 }

@@ -7,10 +7,12 @@
 #define rc_fuzzy_gains copy_rc_fuzzy_gains
 #define rc_ctl_reset copy_rc_ctl_reset
 #define rc_ctl_step copy_rc_ctl_step
+#define rc_ctl_hold copy_rc_ctl_hold
 #include "rc_control.c"
 #undef rc_fuzzy_gains
 #undef rc_ctl_reset
 #undef rc_ctl_step
+#undef rc_ctl_hold
 
 static uint32_t lcg_state = 12345u;
 

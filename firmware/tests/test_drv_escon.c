@@ -57,10 +57,11 @@ static void test_nan_or_an_unusable_full_scale_commands_zero_current(void **stat
     assert_int_equal(escon_duty(INFINITY, INFINITY, TOP), zero);
 }
 
-static void test_motors_enabled_only_when_armed_or_braking_in_failsafe(void **state) {
+static void test_motors_enabled_only_when_holding_armed_or_braking_in_failsafe(void **state) {
     (void)state;
     for (int mode = 0; mode < 256; ++mode) {
-        const int want = mode == RC_MODE_ARMED || mode == RC_MODE_FAILSAFE;
+        const int want = mode == RC_MODE_ARMED || mode == RC_MODE_FAILSAFE ||
+                         mode == RC_MODE_CALIBRATING;
         assert_int_equal(escon_enabled((uint8_t)mode), want);
     }
 }
@@ -71,7 +72,7 @@ int main(void) {
         cmocka_unit_test(test_linear_in_between_to_within_rounding),
         cmocka_unit_test(test_beyond_the_limit_clamps_to_10_or_90_percent),
         cmocka_unit_test(test_nan_or_an_unusable_full_scale_commands_zero_current),
-        cmocka_unit_test(test_motors_enabled_only_when_armed_or_braking_in_failsafe),
+        cmocka_unit_test(test_motors_enabled_only_when_holding_armed_or_braking_in_failsafe),
     };
     return cmocka_run_group_tests_name("drv_escon", tests, NULL, NULL);
 }

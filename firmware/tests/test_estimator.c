@@ -1,4 +1,5 @@
-/* Estimator: gyro and accelerometer calibration, forward angle from the accelerometer and the
+/* Estimator: boot calibration at rest on any tilt (and what makes it wait), stored
+ * accelerometer offsets, the tilt's recovery from a wrong start, forward angle from the accelerometer and the
  * gyro, encoder speed and lateral joint angle, pack voltage and current from the ADC codes.
  * The core runs disarmed here: the estimator runs in every mode after calibration. */
 #include "rc_test_util.h"
@@ -55,19 +56,132 @@ static void test_gyro_rate_on_top_of_offset_integrates_to_forward_angle(void **s
     }
 }
 
-static void test_accelerometer_zero_error_removed_level_box_reads_zero(void **state) {
+static void test_stored_accelerometer_offsets_are_removed(void **state) {
     (void)state;
+    const int16_t err[3] = {150, -90, 70}; /* LSB: the unit's zero-g errors */
+    rc_params p;
+    rc_params_default(&p);
+    const double a = TEST_G0 / p.accel_lsb_per_g;
+    p.accel_off_x = (float)(err[0] * a); /* what its six-position calibration stored */
+    p.accel_off_y = (float)(err[1] * a);
+    p.accel_off_z = (float)(err[2] * a);
     rig r;
-    rig_init(&r, NULL);
-    const int16_t err[3] = {150, -90, 70};
+    rig_init(&r, &p);
     for (int k = 0; k < 3; ++k) r.in.accel_diff[k] = (int16_t)(r.in.accel_diff[k] + err[k]);
     rig_calibrate(&r);
-    const double a = TEST_G0 / r.p.accel_lsb_per_g;
-    for (int k = 0; k < 3; ++k) assert_near(r.ctx.accel_bias_diff[k], err[k] * a, 1e-5);
-    assert_near(r.out.forward_rad, 0.0, 1e-6);
+    assert_near(r.out.forward_rad, 0.0, 1e-5);
     rig_run(&r, rig_ticks_for(&r, 5.0));
     assert_near(r.out.forward_rad, 0.0, 1e-5);
     assert_near(r.out.lateral_rad, 0.0, 1e-5);
+}
+
+/* ---- boot calibration anywhere: at rest, on any tilt ------------------------------------ */
+
+static void test_boot_on_a_tilt_starts_at_that_tilt(void **state) {
+    (void)state;
+    const double degs[] = {8.0, 31.5, -45.0};
+    for (size_t i = 0; i < sizeof degs / sizeof degs[0]; ++i) {
+        rig r;
+        rig_init(&r, NULL);
+        rig_set_box_tilt(&r, degs[i] * TEST_PI / 180.0); /* a held rover resting on a slope */
+        rig_calibrate(&r);
+        const double expected = atan2(r.in.accel_diff[0], r.in.accel_diff[2]);
+        assert_near(r.out.forward_rad, expected, 1e-5); /* the very first estimate */
+        rig_run(&r, rig_ticks_for(&r, 10.0));
+        assert_near(r.out.forward_rad, expected, 1e-4);
+        assert_int_equal(r.out.calib_state, RC_CAL_DONE);
+    }
+}
+
+/* Runs n ticks, each with the box gyro's y sample from rate_lsb(k); returns the mode. */
+static int run_with_gyro(rig *r, int n, int16_t base, int16_t swing) {
+    for (int k = 0; k < n; ++k) {
+        r->in.gyro_diff[1] = (int16_t)(base + ((k / 5) % 2 ? swing : 0));
+        rig_tick(r);
+    }
+    return r->out.mode;
+}
+
+static void test_calibration_waits_while_the_gyro_moves_and_says_why(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    /* rocking: the rate steps by 2x the tolerance every 5 ticks, for 3 calibration times */
+    const int16_t swing = (int16_t)lround(2.0 * r.p.calib_gyro_tol_dps * r.p.gyro_lsb_per_dps);
+    const int n_cal = rig_ticks_for(&r, r.p.calibration_s);
+    assert_int_equal(run_with_gyro(&r, 3 * n_cal, -40, swing), RC_MODE_CALIBRATING);
+    assert_int_equal(r.out.calib_state, RC_CAL_GYRO_MOVED);
+    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_NOT_CALIBRATED);
+    /* then at rest (offset -40 LSB): done one calibration time after the last motion */
+    r.in.gyro_diff[1] = -40;
+    int n = 0;
+    while (r.out.mode == RC_MODE_CALIBRATING) {
+        rig_tick(&r);
+        assert_true(++n <= n_cal + 1);
+    }
+    assert_true(n >= n_cal - 1);
+    assert_int_equal(r.out.calib_state, RC_CAL_DONE);
+    assert_near(r.ctx.gyro_bias_diff[1], -40 * gyro_rad_s_per_lsb(&r.p), 1e-7);
+}
+
+static void test_calibration_restarts_on_accelerometer_and_joint_motion(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    const int half = rig_ticks_for(&r, 0.5 * r.p.calibration_s);
+    rig_run(&r, half);
+    r.in.accel_diff[0] = (int16_t)lround(2.0 * r.p.calib_accel_tol_g * r.p.accel_lsb_per_g);
+    rig_run(&r, half + 2); /* the restart at the step makes this window too short */
+    assert_int_equal(r.out.mode, RC_MODE_CALIBRATING);
+    assert_int_equal(r.out.calib_state, RC_CAL_ACCEL_MOVED);
+    /* the forward joint turns by twice the tolerance (both motors together) */
+    const double counts_per_rad = r.p.counts_per_turn * r.p.gear_ratio / (2.0 * TEST_PI);
+    rig_roll(&r, (int32_t)lround(2.0 * r.p.calib_joint_tol_rad * counts_per_rad));
+    rig_run(&r, half + 2);
+    assert_int_equal(r.out.mode, RC_MODE_CALIBRATING);
+    assert_int_equal(r.out.calib_state, RC_CAL_JOINT_MOVED);
+}
+
+static void test_motors_hold_the_joints_while_calibrating(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    rig_tick(&r);
+    assert_near(r.out.current_a[0], 0.0, 1e-6); /* at the boot angle: nothing to do */
+    /* the pendulum pushed forward by 0.1 deg relative to the shell: both motors push back */
+    const double counts_per_rad = r.p.counts_per_turn * r.p.gear_ratio / (2.0 * TEST_PI);
+    rig_roll(&r, (int32_t)lround(0.1 * TEST_PI / 180.0 * counts_per_rad));
+    rig_tick(&r);
+    assert_true(r.out.current_a[0] < 0.0f && r.out.current_a[1] < 0.0f);
+    assert_near(r.out.current_a[0], r.out.current_a[1], 1e-6);
+    /* a lateral offset (motor 1 ahead of motor 2) gets opposite currents */
+    rig r2;
+    rig_init(&r2, NULL);
+    rig_tick(&r2);
+    r2.in.encoder[0] += 200;
+    r2.in.encoder[1] -= 200;
+    rig_tick(&r2);
+    assert_true(r2.out.current_a[0] < 0.0f && r2.out.current_a[1] > 0.0f);
+    assert_int_equal(r2.out.mode, RC_MODE_CALIBRATING);
+}
+
+static void test_tilt_recovers_from_a_wrong_start(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    const double theta = 20.0 * TEST_PI / 180.0;
+    rig_set_box_tilt(&r, theta);
+    rig_calibrate(&r);
+    /* knock the estimate 40 deg off (as a bad start would), box still at rest */
+    const float wrong = (float)(theta - 40.0 * TEST_PI / 180.0);
+    r.ctx.up[0] = sinf(wrong);
+    r.ctx.up[1] = 0.0f;
+    r.ctx.up[2] = cosf(wrong);
+    rig_run(&r, rig_ticks_for(&r, 1.0));
+    const double e1 = fabs(r.out.forward_rad - theta);
+    assert_true(e1 < 40.0 * TEST_PI / 180.0); /* moving back, not away */
+    rig_run(&r, rig_ticks_for(&r, 8.0 * r.p.tilt_tau_s));
+    assert_near(r.out.forward_rad, theta, 40.0 * TEST_PI / 180.0 * exp(-7.0) + 2e-4);
 }
 
 /* ---- forward angle from the accelerometer ------------------------------------------------ */
@@ -241,7 +355,12 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_gyro_offset_removed_after_calibration),
         cmocka_unit_test(test_gyro_rate_on_top_of_offset_integrates_to_forward_angle),
-        cmocka_unit_test(test_accelerometer_zero_error_removed_level_box_reads_zero),
+        cmocka_unit_test(test_stored_accelerometer_offsets_are_removed),
+        cmocka_unit_test(test_boot_on_a_tilt_starts_at_that_tilt),
+        cmocka_unit_test(test_calibration_waits_while_the_gyro_moves_and_says_why),
+        cmocka_unit_test(test_calibration_restarts_on_accelerometer_and_joint_motion),
+        cmocka_unit_test(test_motors_hold_the_joints_while_calibrating),
+        cmocka_unit_test(test_tilt_recovers_from_a_wrong_start),
         cmocka_unit_test(test_level_box_reads_forward_angle_zero),
         cmocka_unit_test(test_tilted_box_reads_its_forward_angle),
         cmocka_unit_test(test_speed_is_radius_times_joint_rate_in_steady_rolling),

@@ -19,7 +19,7 @@ typedef struct {
     int count[256];             /* frames the ground station received, by msgid & 0xFF */
     mavlink_command_ack_t last_ack;
     mavlink_param_value_t last_param;
-    int params_seen[64];
+    int params_seen[128];
 } bench;
 
 static void bench_init(bench *b) {
@@ -75,7 +75,7 @@ static void bench_tick(bench *b) {
         if (m.msgid == MAVLINK_MSG_ID_COMMAND_ACK) mavlink_msg_command_ack_decode(&m, &b->last_ack);
         if (m.msgid == MAVLINK_MSG_ID_PARAM_VALUE) {
             mavlink_msg_param_value_decode(&m, &b->last_param);
-            if (b->last_param.param_index < 64) b->params_seen[b->last_param.param_index]++;
+            if (b->last_param.param_index < 128) b->params_seen[b->last_param.param_index]++;
         }
     }
     b->r.in.t_us += b->r.tick_us;
@@ -125,14 +125,26 @@ static void test_manual_control_sets_the_references_by_the_dialect_mapping(void 
     send_arm(&b, 1.0f, ROVER_SYS);
     send_manual(&b, 400, -500, SB_MANUAL_BUTTON_ENABLE);
     assert_near(b.r.ctx.cmd_speed_mps, 400 * 2.5 / 1000.0, 1e-6);
-    assert_near(b.r.ctx.cmd_lateral_rad, -500 * b.r.p.lateral_max_rad / 1000.0, 1e-6);
+    /* y = +-1000 is the steering full scale: the yaw-rate limit under the default steering */
+    assert_near(b.r.ctx.cmd_steer, -500 * b.r.p.yaw_rate_max_rad_s / 1000.0, 1e-6);
     /* out-of-range sticks are clamped to full scale, not refused */
     send_manual(&b, 1500, 0, SB_MANUAL_BUTTON_ENABLE);
     assert_near(b.r.ctx.cmd_speed_mps, 2.5, 1e-6);
     /* releasing the dead-man means stop, straight */
     send_manual(&b, 400, 300, 0);
     assert_near(b.r.ctx.cmd_speed_mps, 0.0, 0.0);
-    assert_near(b.r.ctx.cmd_lateral_rad, 0.0, 0.0);
+    assert_near(b.r.ctx.cmd_steer, 0.0, 0.0);
+}
+
+static void test_manual_control_y_is_the_lateral_angle_under_lateral_steering(void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b);
+    b.r.ctx.p.steer_mode = (float)RC_STEER_LATERAL;
+    bench_run(&b, b.r.p.calibration_s + 0.05);
+    send_arm(&b, 1.0f, ROVER_SYS);
+    send_manual(&b, 400, -500, SB_MANUAL_BUTTON_ENABLE);
+    assert_near(b.r.ctx.cmd_steer, -500 * b.r.p.lateral_max_rad / 1000.0, 1e-6);
 }
 
 static void test_manual_control_stream_keeps_failsafe_away_and_its_loss_brings_it(void **state) {
@@ -209,7 +221,7 @@ static void test_parameters_list_read_and_set(void **state) {
     send_msg(&b, &m);
     bench_run(&b, 1.0);
     const uint16_t count = rc_link_param_count();
-    assert_true(count <= 64);
+    assert_true(count <= 128);
     for (uint16_t i = 0; i < count; ++i) assert_int_equal(b.params_seen[i], 1);
     assert_int_equal(b.last_param.param_count, count);
     /* set one by name */
@@ -325,6 +337,7 @@ int main(void) {
         cmocka_unit_test(test_arming_is_refused_while_calibrating_then_accepted),
         cmocka_unit_test(test_commands_for_another_system_are_ignored),
         cmocka_unit_test(test_manual_control_sets_the_references_by_the_dialect_mapping),
+        cmocka_unit_test(test_manual_control_y_is_the_lateral_angle_under_lateral_steering),
         cmocka_unit_test(test_manual_control_stream_keeps_failsafe_away_and_its_loss_brings_it),
         cmocka_unit_test(test_after_a_failsafe_disarm_only_an_arm_command_arms_again),
         cmocka_unit_test(test_telemetry_streams_at_the_documented_rates),

@@ -168,8 +168,11 @@ static void assert_failsafe_tick(const rig *r, int k) {
 
 static void test_failsafe_brakes_to_zero_then_disarms_once_still(void **state) {
     (void)state;
+    rc_params p;
+    rc_params_default(&p);
+    p.steer_mode = (float)RC_STEER_LATERAL; /* the lateral reference's own slew to 0 */
     rig r;
-    rig_init(&r, NULL);
+    rig_init(&r, &p);
     rig_arm(&r);
     const int32_t N = 400; /* encoder counts per tick: rolling at R * joint rate */
     const double v_roll = r.p.shell_radius_m * rig_joint_rate_of_counts(&r, N);
@@ -271,7 +274,7 @@ static void test_non_finite_command_refused(void **state) {
         assert_int_equal(rig_command(&r, bad[i], bad[i], 0), RC_CMD_NOT_FINITE);
         assert_int_equal(r.ctx.mode, RC_MODE_ARMED);
         assert_true(r.ctx.cmd_speed_mps == 0.4f);
-        assert_true(r.ctx.cmd_lateral_rad == 0.1f);
+        assert_true(r.ctx.cmd_steer == 0.1f);
     }
     rig_tick(&r);
     assert_int_equal(r.out.command_status, RC_CMD_NOT_FINITE);
@@ -280,26 +283,34 @@ static void test_non_finite_command_refused(void **state) {
 
 static void test_out_of_range_command_refused(void **state) {
     (void)state;
-    rig r;
-    rig_init(&r, NULL);
-    rig_arm(&r);
-    const float vmax = r.p.speed_max_mps, lmax = r.p.lateral_max_rad;
-    assert_int_equal(rig_command(&r, vmax, lmax, 1), RC_CMD_OK);
-    assert_int_equal(rig_command(&r, -vmax, -lmax, 1), RC_CMD_OK);
-    assert_int_equal(rig_command(&r, nextafterf(vmax, INFINITY), 0.0f, 1), RC_CMD_OUT_OF_RANGE);
-    assert_int_equal(rig_command(&r, nextafterf(-vmax, -INFINITY), 0.0f, 1),
-                     RC_CMD_OUT_OF_RANGE);
-    assert_int_equal(rig_command(&r, 0.0f, nextafterf(lmax, INFINITY), 1), RC_CMD_OUT_OF_RANGE);
-    assert_int_equal(rig_command(&r, 0.0f, nextafterf(-lmax, -INFINITY), 0),
-                     RC_CMD_OUT_OF_RANGE);
-    assert_int_equal(r.ctx.mode, RC_MODE_ARMED);
-    assert_true(r.ctx.cmd_speed_mps == -vmax);
-    rig_tick(&r);
-    assert_int_equal(r.out.command_status, RC_CMD_OUT_OF_RANGE);
-    /* the next valid command clears the status */
-    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_OK);
-    rig_tick(&r);
-    assert_int_equal(r.out.command_status, RC_CMD_OK);
+    for (int mode = RC_STEER_YAW_RATE; mode <= RC_STEER_LATERAL; ++mode) {
+        rc_params p;
+        rc_params_default(&p);
+        p.steer_mode = (float)mode;
+        rig r;
+        rig_init(&r, &p);
+        rig_arm(&r);
+        const float vmax = r.p.speed_max_mps;
+        const float lmax = mode == RC_STEER_LATERAL ? r.p.lateral_max_rad : r.p.yaw_rate_max_rad_s;
+        assert_int_equal(rig_command(&r, vmax, lmax, 1), RC_CMD_OK);
+        assert_int_equal(rig_command(&r, -vmax, -lmax, 1), RC_CMD_OK);
+        assert_int_equal(rig_command(&r, nextafterf(vmax, INFINITY), 0.0f, 1),
+                         RC_CMD_OUT_OF_RANGE);
+        assert_int_equal(rig_command(&r, nextafterf(-vmax, -INFINITY), 0.0f, 1),
+                         RC_CMD_OUT_OF_RANGE);
+        assert_int_equal(rig_command(&r, 0.0f, nextafterf(lmax, INFINITY), 1),
+                         RC_CMD_OUT_OF_RANGE);
+        assert_int_equal(rig_command(&r, 0.0f, nextafterf(-lmax, -INFINITY), 0),
+                         RC_CMD_OUT_OF_RANGE);
+        assert_int_equal(r.ctx.mode, RC_MODE_ARMED);
+        assert_true(r.ctx.cmd_speed_mps == -vmax);
+        rig_tick(&r);
+        assert_int_equal(r.out.command_status, RC_CMD_OUT_OF_RANGE);
+        /* the next valid command clears the status */
+        assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_OK);
+        rig_tick(&r);
+        assert_int_equal(r.out.command_status, RC_CMD_OK);
+    }
 }
 
 static void test_refused_command_does_not_refresh_link_timer(void **state) {
@@ -565,7 +576,7 @@ static void test_rc_sizeof_matches(void **state) {
     assert_int_equal(offsetof(rc_inputs, adc_pack_v), 36);
     assert_int_equal(offsetof(rc_inputs, adc_fresh), 40);
     assert_int_equal(offsetof(rc_outputs, speed_mps), 12);
-    assert_int_equal(sizeof(rc_outputs), 12 + 13 * sizeof(float));
+    assert_int_equal(sizeof(rc_outputs), 12 + 17 * sizeof(float));
     assert_int_equal(sizeof(rc_params) % sizeof(float), 0); /* all float32, by name */
 }
 

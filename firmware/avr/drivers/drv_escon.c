@@ -24,5 +24,7 @@ float escon_current(uint16_t duty, float full_scale_a, uint16_t top) {
 }
 
 uint8_t escon_enabled(uint8_t mode) {
-    return (uint8_t)(mode == RC_MODE_ARMED || mode == RC_MODE_FAILSAFE);
+    /* calibrating: the core holds both joints so the rover rests as one rigid body */
+    return (uint8_t)(mode == RC_MODE_ARMED || mode == RC_MODE_FAILSAFE ||
+                     mode == RC_MODE_CALIBRATING);
 }
