@@ -31,7 +31,7 @@ from sim.metrics import compute_metrics
 from sim.runner import trace_columns
 from sim.scenario import Scenario, Schedule
 from sim.sensor_stream import SensorStream
-from sim.sil import ScriptedOperator, closed_loop_twin
+from sim.sil import MAVLINK_PARAM_IDS, ScriptedOperator, closed_loop_twin, unit_calibration
 from sim.twin import SNAPSHOT_WIDTH, SimulationError
 
 BOARD_TICK_S = 0.01
@@ -112,7 +112,9 @@ class HilPlant:
                 f'{scenario.name or "scenario"}: HIL needs [drive] mode = "closed-loop" '
                 f"(the board flies it), got {scenario.drive.mode!r}"
             )
-        if scenario.firmware.params or abs(scenario.firmware.tick - BOARD_TICK_S) > 1e-9:
+        uploaded = {"steer_mode"}  # sent over MAVLink PARAM_SET below
+        others = set(dict(scenario.firmware.params)) - uploaded
+        if others or abs(scenario.firmware.tick - BOARD_TICK_S) > 1e-9:
             raise HilError(
                 f"{scenario.name or 'scenario'}: the board runs its own parameters "
                 f"(tick {BOARD_TICK_S:g} s): drop [firmware] tick / [firmware.params] from the "
@@ -124,16 +126,26 @@ class HilPlant:
         self.every = max(1, round(BOARD_TICK_S / twin.tick_s))
         adc_rate = twin.sensors.adc_model.spec.rate_hz
         self.adc_every = max(1, round(1.0 / (adc_rate * BOARD_TICK_S)))
-        # the board flies its default parameters: its steer_mode says what the column means
-        full_scale = steer_full_scale(default_params())
+        # the board flies its defaults and what is uploaded below (its steering mode)
+        full_scale = steer_full_scale({**default_params(), **dict(scenario.firmware.params)})
         for t, v, steer in scenario.drive.reference:
             if abs(math.radians(steer)) > full_scale + 1e-6 or abs(v) > 2.5 + 1e-6:
                 raise HilError(
                     f"[drive] reference at t = {t:g} s is beyond what the board accepts "
                     f"(|speed| <= 2.5 m/s, |steer| <= {math.degrees(full_scale):.1f})"
                 )
+        # the board boots with its defaults: upload this unit's stored accelerometer
+        # calibration over MAVLink, as its ground station would
+        cal = {MAVLINK_PARAM_IDS[k]: v for k, v in unit_calibration(scenario, twin).items()}
+        steer = dict(scenario.firmware.params).get("steer_mode")
+        if steer is not None:  # taken while the board is still calibrating
+            cal["STEER_MODE"] = steer
         self.ground = ScriptedOperator(
-            Schedule(scenario.drive.reference), scenario.drive.command_period, full_scale, 1
+            Schedule(scenario.drive.reference),
+            scenario.drive.command_period,
+            full_scale,
+            1,
+            upload_params=cal,
         )
         self.faults = faults
         idx = twin.sensor_truth_index

@@ -103,9 +103,12 @@ class ScriptedOperator:
         steer_full_scale: float,
         target: int,
         signing_key: bytes | None = None,
+        upload_params: dict[str, float] | None = None,
     ) -> None:
         """``signing_key``: sign every frame (MAVLink v2, link 0) with it, the timestamp kept
-        on simulated time (10 µs units since t = 0), so a run stays reproducible."""
+        on simulated time (10 µs units since t = 0), so a run stays reproducible.
+        ``upload_params``: PARAM_SET these (MAVLink names, e.g. ACC_OFF_X) once at the start,
+        as a ground station uploads a unit's stored calibration to a board it cannot flash."""
         self.reference = reference
         self.period = command_period_s
         self.steer_full_scale = steer_full_scale
@@ -117,6 +120,7 @@ class ScriptedOperator:
             self.mav.signing.link_id = 0
             self.mav.signing.timestamp = 1
             self.mav.signing.sign_outgoing = True
+        self._uploads = dict(upload_params or {})
         self._next_manual = 0.0
         self._next_heartbeat = 0.0
         self._next_arm = 0.0
@@ -136,6 +140,11 @@ class ScriptedOperator:
             out += mav.heartbeat_encode(
                 mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
             ).pack(mav)
+        for name, value in self._uploads.items():
+            out += mav.param_set_encode(
+                self.target, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+            ).pack(mav)
+        self._uploads.clear()
         if self.armed_at is None and now >= self._next_arm - 1e-9:
             self._next_arm = now + ARM_RETRY_S
             out += mav.command_long_encode(
@@ -212,7 +221,7 @@ class ClosedLoopPilot:
         ``wrap_operator`` wraps that operator before the air link (e.g. a ground station's
         mission log, which records what reaches the ground)."""
         fw = scenario.firmware
-        self.core = FirmwareCore({**_unit_calibration(scenario, twin), **dict(fw.params),
+        self.core = FirmwareCore({**unit_calibration(scenario, twin), **dict(fw.params),
                                   "tick_s": fw.tick})  # fmt: skip
         key = _signing_key(fw.signing_key_file)
         if key is not None:  # its own frames as link 1; the ground station's are link 0
@@ -378,10 +387,18 @@ class ClosedLoopPilot:
         out[13] = self.core.outputs.calib_state
 
 
-def _unit_calibration(scenario: Scenario, twin: Twin) -> dict[str, float]:
-    """The box accelerometer's stored calibration for this twin unit ([firmware]
-    accel_calibration; sim/imu_calibration.py): its own seeded draw, so the sensor streams
-    are untouched."""
+MAVLINK_PARAM_IDS = {
+    f"accel_{kind}_{axis}": f"ACC_{kind.upper()}_{axis.upper()}"
+    for kind in ("off", "scl")
+    for axis in "xyz"
+}
+"""The stored-calibration parameters under their MAVLink ids (firmware/src/rc_link.c)."""
+
+
+def unit_calibration(scenario: Scenario, twin: Twin) -> dict[str, float]:
+    """The twin unit's stored box-accelerometer calibration as firmware parameters (by
+    rc_params name; [firmware] accel_calibration, sim/imu_calibration.py; empty for none or
+    ideal sensors): its own seeded draw, so the sensor streams are untouched."""
     if scenario.firmware.accel_calibration != "six_position" or not scenario.sensors.noise:
         return {}  # ideal sensors have nothing to calibrate
     imu = twin.sensors.imu_models["differential"]

@@ -33,7 +33,8 @@ typedef struct {
 
 /* Read-only (R): the control period (the platform's timer sets it), the geometry, the drive
  * chain and the sensor scalings (the hardware's), the current limit (the ESCON's output
- * scaling is set from it at boot), the steering mode (it changes what the stick means). Everything else is a tuning knob. */
+ * scaling is set from it at boot). The steering mode changes what the stick means: it is
+ * taken only while the motors are off (calibrating or disarmed). Everything else is a tuning knob. */
 #define P(n, field) {n, (uint8_t)(offsetof(rc_params, field) / sizeof(float)), 1}
 #define R(n, field) {n, (uint8_t)(offsetof(rc_params, field) / sizeof(float)), 0}
 static const param_entry PARAMS[] RC_PARAM_FLASH = {
@@ -62,7 +63,7 @@ static const param_entry PARAMS[] RC_PARAM_FLASH = {
     P("HOLD_KP", hold_kp), P("HOLD_KD", hold_kd), P("HOLD_KI", hold_ki),
     P("ACC_OFF_X", accel_off_x), P("ACC_OFF_Y", accel_off_y), P("ACC_OFF_Z", accel_off_z),
     P("ACC_SCL_X", accel_scl_x), P("ACC_SCL_Y", accel_scl_y), P("ACC_SCL_Z", accel_scl_z),
-    R("STEER_MODE", steer_mode), P("YAW_RATE_MAX", yaw_rate_max_rad_s),
+    P("STEER_MODE", steer_mode), P("YAW_RATE_MAX", yaw_rate_max_rad_s),
     P("YAW_CURV", yaw_curv_per_rad), P("HEAD_KP", head_kp), P("HEAD_KI", head_ki),
     P("HEAD_I_MAX", head_i_max_rad), P("YAW_MIN_SPD", yaw_min_speed_mps),
     P("STEER_LAT_RATE", steer_lat_rate_max), P("LAT_KV", lat_kv),
@@ -339,7 +340,11 @@ static void on_param_set(rc_link *link, rc_ctx *core, const mavlink_message_t *m
     rc_params trial = core->p;
     *param_slot(&trial, (uint16_t)i) = ps.param_value;
     /* a read-only or unusable value is not taken: the reply carries the one in force */
-    if (param_at((uint16_t)i).writable && rc_params_valid(&trial)) core->p = trial;
+    const int driving = core->mode == RC_MODE_ARMED || core->mode == RC_MODE_FAILSAFE;
+    const int steer = param_at((uint16_t)i).index == offsetof(rc_params, steer_mode) / sizeof(float);
+    if (param_at((uint16_t)i).writable && !(steer && driving) && rc_params_valid(&trial)) {
+        core->p = trial;
+    }
     link->param_single = (int16_t)i;
 }
 
