@@ -50,6 +50,7 @@ TELEMETRY_COLUMNS = (
     "fw_mode", "fw_speed_mps", "fw_speed_ref_mps", "fw_forward_deg", "fw_forward_cmd_deg",
     "fw_lateral_deg", "fw_lateral_joint_deg", "fw_lateral_ref_deg", "fw_pack_v", "fw_pack_a",
     "fw_heading_deg", "fw_yaw_rate_dps", "fw_yaw_rate_ref_dps", "fw_calib_state",
+    "fw_heading_ref_deg",
 )  # fmt: skip
 _SRC = {name: i for i, name in enumerate(OUTPUT_FLOATS)}
 
@@ -385,6 +386,7 @@ class ClosedLoopPilot:
         out[11] = e[_SRC["yaw_rate_rad_s"]] * deg
         out[12] = e[_SRC["yaw_rate_ref_rad_s"]] * deg
         out[13] = self.core.outputs.calib_state
+        out[14] = e[_SRC["heading_ref_rad"]] * deg
 
 
 MAVLINK_PARAM_IDS = {

@@ -107,17 +107,33 @@ def _straight(slope_deg: float, heading_deg: float, seed: int) -> RunResult:
     )
 
 
+_ACROSS_SEEDS = _RNG.integers(1000, 9999, size=2).tolist()
+
+
 @pytest.mark.parametrize(
-    ("slope_deg", "heading_deg", "seed"),
-    [(0.0, 0.0, 2), (0.0, 137.0, 3), (8.0, 0.0, 7), (8.0, 180.0, 9)],
+    ("slope_deg", "heading_deg", "seed", "max_heading_error_deg", "max_cross_track_m"),
+    [
+        (0.0, 0.0, 2, 3.0, 0.3),
+        (0.0, 137.0, 3, 3.0, 0.3),
+        (8.0, 0.0, 7, 3.0, 0.3),  # straight up
+        (8.0, 180.0, 9, 3.0, 0.3),  # straight down
+        (11.0, 0.0, 4, 3.0, 0.3),
+        (8.0, 90.0, _ACROSS_SEEDS[0], 5.0, 0.3),  # across, 90 deg from the fall line
+        (8.0, -90.0, _ACROSS_SEEDS[1], 5.0, 0.3),
+    ],
 )
-def test_heading_holds_with_the_stick_centred_on_flat_ground_and_up_or_down_a_slope(
-    slope_deg: float, heading_deg: float, seed: int
+def test_heading_holds_with_the_stick_centred_on_flat_ground_and_on_a_slope(
+    slope_deg: float,
+    heading_deg: float,
+    seed: int,
+    max_heading_error_deg: float,
+    max_cross_track_m: float,
 ):
     r = _straight(slope_deg, heading_deg, seed)
     m = r.summary["metrics"]
     assert m["heading_error_max_deg"] is not None
-    assert m["heading_error_max_deg"] <= 3.0
+    assert m["heading_error_max_deg"] <= max_heading_error_deg
+    assert m["cross_track_max_m"] <= max_cross_track_m
     tr = r.trace
     # it drove its 13 s at 1 m/s: about 12 m (the slew limit takes 1 s of it)
     moved = math.hypot(tr["x"][-1] - tr["x"][0], tr["y"][-1] - tr["y"][0])

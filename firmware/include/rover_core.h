@@ -180,12 +180,16 @@ typedef struct {
     /* steering: enum rc_steer_mode as a float (0 yaw_rate, 1 lateral) */
     float steer_mode;
     float yaw_rate_max_rad_s;      /* yaw rate at MANUAL_CONTROL y = +-1000, rad/s */
-    float yaw_curv_per_rad;        /* path curvature per rad of lateral joint angle, 1/m (plant) */
+    float yaw_curv_per_rad;        /* low-speed path curvature per rad of lateral lean, 1/m */
+    float yaw_stiff_speed_mps;     /* speed at which the shell's spin halves that, m/s (plant) */
     float head_kp;                 /* yaw-rate command per rad of heading error, 1/s */
     float head_ki;                 /* lateral angle per rad s of heading error, rad/(rad s) */
     float head_i_max_rad;          /* heading integral's lateral contribution limit, rad */
+    float yaw_rate_ki;             /* turning: integral gain on the yaw-rate error, 1/s */
+    float yaw_tau_s;               /* the turn's expected lag, s (the integral's reference) */
+    float slope_lean_ff;           /* joint lean to go straight per rad of static world lean */
     float yaw_min_speed_mps;       /* below |speed| this the heading loop lets go, m/s */
-    float steer_lat_rate_max;      /* lateral reference slew limit under yaw_rate steering, rad/s */
+    float steer_lat_rate_max;      /* lateral reference slew limit, yaw_rate steering, rad/s */
     float lat_kv;                  /* lateral lean per rad/s of shell roll rate, rad s (damps the
                                       ball's sideways rolling across a slope; yaw_rate steering) */
 } rc_params;

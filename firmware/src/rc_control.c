@@ -115,31 +115,63 @@ void rc_ctl_hold(rc_ctx *c, float dt, rc_outputs *out) {
  * heading (see the file comment). */
 static float heading_loop(rc_ctx *c, float yaw_rate_cmd, float dt) {
     const rc_params *p = &c->p;
-    c->yaw_rate_ref = yaw_rate_cmd;
+    /* the rate the turn is expected to have reached by now (the lean's own lag): the
+     * integral corrects only what is left after it, so it does not wind up during the rise */
+    c->yaw_rate_ref = rc_lowpass(c->yaw_rate_ref, yaw_rate_cmd, dt, p->yaw_tau_s);
     const float v = c->speed;
     if (rc_absf(v) < p->yaw_min_speed_mps) {
-        /* too slow to turn by leaning: a turn asked for now starts from where the rover
-         * points; with the stick centred the held heading stays, to be regained on moving */
-        if (yaw_rate_cmd != 0.0f) c->heading_ref = c->heading;
-        return 0.0f;
+        /* Too slow to turn by leaning. A turn asked for now starts from where the rover
+         * points, and so does a start from rest (settling on a slope it may have turned since
+         * it was armed); while it starts off, the heading it had is held. */
+        if (yaw_rate_cmd != 0.0f || rc_absf(c->v_ref) < p->yaw_min_speed_mps) {
+            c->heading_ref = c->heading;
+        }
+        /* At rest across a slope the pendulum's world lean is the static balance of the
+         * slope's sideways pull (m l sin(lean) = M R sin(slope across)); once rolling, going
+         * straight needs a joint lean of slope_lean_ff times it (twin: -15 deg for -22 deg on
+         * 8 deg). The joint is brought there while stopped and the heading integral starts
+         * from it, so the start does not swing. Slowly (2 s): fed back fast, the joint would
+         * drive the ball's sideways roll. */
+        c->head_int = rc_clampf(rc_lowpass(c->head_int, p->slope_lean_ff * c->lambda, dt, 2.0f),
+                                -p->head_i_max_rad, p->head_i_max_rad);
+        return c->head_int;
     }
-    c->heading_ref = rc_wrap_pi(c->heading_ref + yaw_rate_cmd * dt);
-    const float e = rc_wrap_pi(c->heading_ref - c->heading);
-    const float want = yaw_rate_cmd + p->head_kp * e; /* rad/s */
     /* the lean's authority grows with speed; below 3 x yaw_min_speed_mps the inversion would
      * ask for more lean than helps, so it is taken at that speed */
     const float v_floor = 3.0f * p->yaw_min_speed_mps;
     const float v_eff = rc_absf(v) > v_floor ? v : (v > 0.0f ? v_floor : -v_floor);
+    /* steady turns of the twin (lateral steering, 0.3..2 m/s, 5..15 deg of lean): yaw rate =
+     * lean x c0 v / (1 + (v / v0)^2), the spinning shell stiffening against the turn as it
+     * speeds up (c0 = 4.1 /m, v0 = 1.08 m/s fit those runs within 2 %) */
+    const float vr = v_eff / p->yaw_stiff_speed_mps;
+    const float per_rate = (1.0f + vr * vr) / (p->yaw_curv_per_rad * v_eff); /* rad per rad/s */
+    const float dir = v > 0.0f ? 1.0f : -1.0f;
+    float want; /* yaw rate asked of the lean, rad/s */
+    if (yaw_rate_cmd != 0.0f) {
+        /* turning: the rate itself, its error integrated (a heading reference running ahead
+         * of a lagging turn would only add overshoot); the heading to hold is where it is */
+        c->head_int = rc_clampf(c->head_int + p->yaw_rate_ki * (c->yaw_rate_ref - c->yaw_rate) *
+                                                  per_rate * dt,
+                                -p->head_i_max_rad, p->head_i_max_rad);
+        c->heading_ref = c->heading;
+        /* (a proportional term on the rate error was tried: from 2 on it sets off the
+         * roll-yaw wobble; the lean's slow second mode, the last 10 % of a turn's rate over
+         * ~4 s, is left to the integral) */
+        want = yaw_rate_cmd;
+    } else {
+        const float e = rc_wrap_pi(c->heading_ref - c->heading);
+        want = p->head_kp * e;
+        c->head_int = rc_clampf(c->head_int + p->head_ki * e * dt * dir, -p->head_i_max_rad,
+                                p->head_i_max_rad);
+    }
     /* the ball also rolls sideways (a slope pulls it downhill): lean against that roll, as
-     * the speed loop leans against the forward speed; roll rate > 0 moves the centre right */
-    /* Measured in the twin, not derived: this damping steadies the sideways roll across a
+     * the speed loop leans against the forward speed; roll rate > 0 moves the centre right.
+     * Measured in the twin, not derived: this damping steadies the sideways roll across a
      * slope and on the way down, but with the pendulum pitched forward to climb it feeds the
      * roll-yaw wobble, so it fades out as the pendulum leans forward (gone at 17 deg). */
     const float kv = p->lat_kv * rc_clampf(1.0f - c->theta / 0.3f, 0.0f, 1.0f);
-    const float lat = want / (p->yaw_curv_per_rad * v_eff) + c->head_int + kv * c->roll_rate;
-    c->head_int = rc_clampf(c->head_int + p->head_ki * e * dt * (v > 0.0f ? 1.0f : -1.0f),
-                            -p->head_i_max_rad, p->head_i_max_rad);
-    return rc_clampf(lat, -p->lateral_max_rad, p->lateral_max_rad);
+    const float lean = want * per_rate + c->head_int + kv * c->roll_rate;
+    return rc_clampf(lean, -p->lateral_max_rad, p->lateral_max_rad);
 }
 
 void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outputs *out) {

@@ -60,7 +60,7 @@ void rc_params_default(rc_params *p) {
     p->lat_ki = 2.0f;
     p->lat_kw2 = 0.8f; /* Omega_sphere: damps the roll-yaw wobble in turns */
     p->lat_kw3 = 0.0f;
-    p->lat_kr = 15.0f;
+    p->lat_kr = 10.0f; /* 15 chattered at 5 Hz with the Mega's 10 ms of delay in the loop */
     p->lat_kri = 0.0f;
     p->lat_i_max_nm = 5.0f;
 
@@ -82,13 +82,17 @@ void rc_params_default(rc_params *p) {
 
     p->steer_mode = (float)RC_STEER_YAW_RATE;
     p->yaw_rate_max_rad_s = 45.0f * RC_DEG2RAD;
-    /* the twin's steady turn: 2.58 m radius at 10 deg lateral, so 2.2 1/m per rad */
-    p->yaw_curv_per_rad = 2.2f;
+    /* the twin's steady turns (rc_control.c, heading_loop): yaw = lean c0 v / (1 + (v/v0)^2) */
+    p->yaw_curv_per_rad = 4.1f;
+    p->yaw_stiff_speed_mps = 1.08f;
     p->head_kp = 2.0f;
     p->head_ki = 0.5f;
-    p->head_i_max_rad = 0.3f;
+    p->head_i_max_rad = 0.45f; /* = lateral_max_rad: 11 deg across needs 21 deg of lean */
+    p->yaw_rate_ki = 0.5f;
+    p->yaw_tau_s = 0.4f;
+    p->slope_lean_ff = 0.7f;
     p->yaw_min_speed_mps = 0.1f;
-    p->steer_lat_rate_max = 0.6f;
+    p->steer_lat_rate_max = 0.3f;
     p->lat_kv = 0.25f;
 }
 
@@ -116,6 +120,7 @@ int rc_params_valid(const rc_params *p) {
         p->speed_err_scale, p->speed_derr_scale, p->failsafe_timeout_s,
         p->calib_gyro_tol_dps, p->calib_accel_tol_g, p->calib_joint_tol_rad,
         p->yaw_rate_max_rad_s, p->yaw_curv_per_rad, p->yaw_min_speed_mps, p->steer_lat_rate_max,
+        p->yaw_stiff_speed_mps,
         p->accel_scl_x, p->accel_scl_y, p->accel_scl_z,
     };
     for (unsigned k = 0; k < sizeof must_be_positive / sizeof must_be_positive[0]; ++k) {
@@ -126,7 +131,8 @@ int rc_params_valid(const rc_params *p) {
     return steer_ok && p->calibration_s >= 0.0f && p->pack_low_v >= 0.0f &&
            p->pack_low_s >= 0.0f && p->hold_kp >= 0.0f && p->hold_kd >= 0.0f &&
            p->hold_ki >= 0.0f && p->head_kp >= 0.0f && p->head_ki >= 0.0f &&
-           p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f;
+           p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f &&
+           p->yaw_rate_ki >= 0.0f;
 }
 
 int rc_init(rc_ctx *ctx, const rc_params *p) {

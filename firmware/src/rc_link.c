@@ -64,9 +64,11 @@ static const param_entry PARAMS[] RC_PARAM_FLASH = {
     P("ACC_OFF_X", accel_off_x), P("ACC_OFF_Y", accel_off_y), P("ACC_OFF_Z", accel_off_z),
     P("ACC_SCL_X", accel_scl_x), P("ACC_SCL_Y", accel_scl_y), P("ACC_SCL_Z", accel_scl_z),
     P("STEER_MODE", steer_mode), P("YAW_RATE_MAX", yaw_rate_max_rad_s),
-    P("YAW_CURV", yaw_curv_per_rad), P("HEAD_KP", head_kp), P("HEAD_KI", head_ki),
-    P("HEAD_I_MAX", head_i_max_rad), P("YAW_MIN_SPD", yaw_min_speed_mps),
-    P("STEER_LAT_RATE", steer_lat_rate_max), P("LAT_KV", lat_kv),
+    P("YAW_CURV", yaw_curv_per_rad), P("YAW_STIFF_V", yaw_stiff_speed_mps),
+    P("HEAD_KP", head_kp), P("HEAD_KI", head_ki), P("HEAD_I_MAX", head_i_max_rad),
+    P("YAW_RATE_KI", yaw_rate_ki), P("YAW_TAU", yaw_tau_s), P("SLOPE_LEAN_FF", slope_lean_ff),
+    P("YAW_MIN_SPD", yaw_min_speed_mps), P("STEER_LAT_RATE", steer_lat_rate_max),
+    P("LAT_KV", lat_kv),
 };
 #undef P
 #undef R
@@ -339,10 +341,12 @@ static void on_param_set(rc_link *link, rc_ctx *core, const mavlink_message_t *m
     }
     rc_params trial = core->p;
     *param_slot(&trial, (uint16_t)i) = ps.param_value;
-    /* a read-only or unusable value is not taken: the reply carries the one in force */
+    /* a read-only or unusable value is not taken: the reply carries the one in force; nor is
+     * a new steering mode while the motors run (it changes what the stick means) */
+    const param_entry e = param_at((uint16_t)i);
     const int driving = core->mode == RC_MODE_ARMED || core->mode == RC_MODE_FAILSAFE;
-    const int steer = param_at((uint16_t)i).index == offsetof(rc_params, steer_mode) / sizeof(float);
-    if (param_at((uint16_t)i).writable && !(steer && driving) && rc_params_valid(&trial)) {
+    const int steer = e.index == offsetof(rc_params, steer_mode) / sizeof(float);
+    if (e.writable && !(steer && driving) && rc_params_valid(&trial)) {
         core->p = trial;
     }
     link->param_single = (int16_t)i;

@@ -251,6 +251,35 @@ static void test_parameters_list_read_and_set(void **state) {
     assert_near(b.last_param.param_value, old_tick, 0.0);
 }
 
+static void set_param(bench *b, const char *name, float value) {
+    char id[16] = {0};
+    memcpy(id, name, strlen(name));
+    mavlink_message_t m;
+    mavlink_msg_param_set_pack_status(GCS_SYS, GCS_COMP, &b->gcs_tx, &m, ROVER_SYS, 1, id, value,
+                                      MAV_PARAM_TYPE_REAL32);
+    send_msg(b, &m);
+    bench_tick(b);
+}
+
+static void test_steering_mode_is_taken_only_with_the_motors_off(void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b);
+    set_param(&b, "STEER_MODE", (float)RC_STEER_LATERAL); /* calibrating: motors holding */
+    assert_near(b.r.ctx.p.steer_mode, RC_STEER_LATERAL, 0.0);
+    bench_run(&b, b.r.p.calibration_s + 0.05);
+    send_arm(&b, 1.0f, ROVER_SYS);
+    assert_int_equal(b.r.ctx.mode, RC_MODE_ARMED);
+    set_param(&b, "STEER_MODE", (float)RC_STEER_YAW_RATE); /* armed: refused, reply says so */
+    assert_near(b.r.ctx.p.steer_mode, RC_STEER_LATERAL, 0.0);
+    assert_near(b.last_param.param_value, RC_STEER_LATERAL, 0.0);
+    send_arm(&b, 0.0f, ROVER_SYS);
+    set_param(&b, "STEER_MODE", (float)RC_STEER_YAW_RATE); /* disarmed: taken */
+    assert_near(b.r.ctx.p.steer_mode, RC_STEER_YAW_RATE, 0.0);
+    set_param(&b, "STEER_MODE", 0.5f); /* not a mode: refused */
+    assert_near(b.r.ctx.p.steer_mode, RC_STEER_YAW_RATE, 0.0);
+}
+
 static void test_garbage_and_split_frames_are_survived(void **state) {
     (void)state;
     bench b;
@@ -342,6 +371,7 @@ int main(void) {
         cmocka_unit_test(test_after_a_failsafe_disarm_only_an_arm_command_arms_again),
         cmocka_unit_test(test_telemetry_streams_at_the_documented_rates),
         cmocka_unit_test(test_parameters_list_read_and_set),
+        cmocka_unit_test(test_steering_mode_is_taken_only_with_the_motors_off),
         cmocka_unit_test(test_garbage_and_split_frames_are_survived),
         cmocka_unit_test(test_a_full_buffer_defers_whole_frames),
         cmocka_unit_test(test_streams_are_staggered_not_all_due_on_one_tick),
