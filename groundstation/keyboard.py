@@ -9,7 +9,9 @@ Keys::
     Enter       dead-man on / off (a toggle: terminals cannot report a key held down);
                 switching it off also centres, so switching it on never lurches
     r           arm                       f           disarm
-    Space       E-STOP (forced disarm; dead-man off, centred)
+    Space       E-STOP: a controlled stop (the rover brakes to still, holds, then disarms;
+                dead-man off, centred)
+    K (shift)   KILL: motors off at once, the rover coasts (a forced disarm)
 
 Key parsing (``KeyDecoder``) and the driving state (``KeyboardState``) are pure; only
 ``KeyboardInput`` touches the terminal.
@@ -36,7 +38,7 @@ LATERAL_MAX_DEG = 25.0
 
 KEYS_HELP = (
     "keys: w/s or Up/Down speed +-0.1 m/s, a/d or Left/Right lateral +-2 deg, c centre, "
-    "Enter dead-man on/off, r arm, f disarm, Space E-STOP"
+    "Enter dead-man on/off, r arm, f disarm, Space E-STOP (brake, then off), K kill (off now)"
 )
 
 _ARROWS = {b"A": "up", b"B": "down", b"C": "right", b"D": "left"}
@@ -44,7 +46,7 @@ _PLAIN = {
     ord("w"): "up", ord("s"): "down", ord("a"): "left", ord("d"): "right",
     ord("W"): "up", ord("S"): "down", ord("A"): "left", ord("D"): "right",
     ord("c"): "centre", ord("C"): "centre", ord("r"): "arm", ord("R"): "arm",
-    ord("f"): "disarm", ord("F"): "disarm", ord(" "): "estop",
+    ord("f"): "disarm", ord("F"): "disarm", ord(" "): "estop", ord("K"): "kill",
     ord("\r"): "enable", ord("\n"): "enable",
 }  # fmt: skip
 
@@ -89,8 +91,9 @@ class KeyboardState:
     enable: bool = False
 
     def apply(self, keys: list[str]) -> OperatorInput:
-        """Apply ``keys`` in order; edges (arm, disarm, estop) are True if pressed at all."""
-        arm = disarm = estop = False
+        """Apply ``keys`` in order; edges (arm, disarm, estop, kill) are True if pressed at
+        all."""
+        arm = disarm = estop = kill = False
         top = MANUAL_SPEED_FULL_SCALE_MPS
         for key in keys:
             if key == "up":
@@ -111,8 +114,8 @@ class KeyboardState:
                 arm = True
             elif key == "disarm":
                 disarm = True
-            elif key == "estop":
-                estop = True
+            elif key in ("estop", "kill"):
+                estop, kill = estop or key == "estop", kill or key == "kill"
                 self.enable = False
                 self.speed_mps = self.lateral_deg = 0.0
         return OperatorInput(
@@ -122,6 +125,7 @@ class KeyboardState:
             arm=arm,
             disarm=disarm,
             estop=estop,
+            kill=kill,
             source=SOURCE,
         )
 

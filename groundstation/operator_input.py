@@ -46,7 +46,9 @@ def read_toml(path: str | Path, what: str, hint: str, error: type[InputError]) -
 class OperatorInput:
     """One sample of the operator's intent.
 
-    ``arm``, ``disarm`` and ``estop`` are edges: True in exactly one sample per press.
+    ``arm``, ``disarm``, ``estop`` and ``kill`` are edges: True in exactly one sample per
+    press. E-STOP is a controlled stop (IEC 60204-1 category 1: the rover brakes to still,
+    holds, then its motors go off); kill cuts the motors at once (category 0: it coasts).
     ``enable`` is the dead-man: while it is False the rover is told speed 0 and lateral 0
     whatever the references say.
     """
@@ -62,7 +64,9 @@ class OperatorInput:
     disarm: bool = False
     """Disarm pressed since the last sample."""
     estop: bool = False
-    """Emergency stop pressed since the last sample."""
+    """Emergency stop (controlled: brake, hold, then motors off) pressed since the last sample."""
+    kill: bool = False
+    """Kill (motors off at once; the rover coasts) pressed since the last sample."""
     source: str = ""
     """Which device made it ("joystick", "keyboard", "script")."""
 

@@ -10,7 +10,8 @@ Format (every key checked; times in s from the script's start, which is the firs
     enable = [[1.5, 27.0]]           # dead-man held for t_from <= t < t_to
     arm = [1.0]                      # press times (each an edge in exactly one sample)
     disarm = [28.0]
-    estop = []
+    estop = []                       # controlled stop: brake to still, hold, disarm
+    kill = []                        # motors off at once
 
 Speeds are within +-2.5 m/s (MANUAL_CONTROL's full scale), lateral references within +-90 deg
 (the session clamps to the rover's limit). ``parse_script`` is pure; ScriptInput reads the
@@ -30,7 +31,7 @@ from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
 SOURCE = "script"
 SCRIPTS_DIR = Path(__file__).resolve().parent / "scripts"
-PRESS_KINDS = ("arm", "disarm", "estop")
+PRESS_KINDS = ("arm", "disarm", "estop", "kill")
 KEYS = ("duration", "reference", "enable", *PRESS_KINDS)
 
 
@@ -179,6 +180,7 @@ class ScriptInput:
             arm=edges["arm"],
             disarm=edges["disarm"],
             estop=edges["estop"],
+            kill=edges["kill"],
             source=SOURCE,
         )
 

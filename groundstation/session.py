@@ -9,12 +9,15 @@ What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
 - MANUAL_CONTROL at a constant 25 Hz while armed or arming (``manual_control_from``: speed,
   lateral, dead-man bit), whether or not the stick moved; phase-locked to the arm press, so
   frames are exactly 0.04 s apart when ticked on a multiple of it;
-- COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM on an arm / disarm / e-stop press, sent at once
+- COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM on an arm / disarm / e-stop / kill press, sent at once
   and again every 0.5 s, ``confirmation`` counting 1, 2, ... on the repeats (common.xml), up
   to 5 tries, until the rover's COMMAND_ACK (TEMPORARILY_REJECTED, e.g. while the rover
-  calibrates, keeps the retries going; DENIED and the like end them). An e-stop is a forced
-  disarm (param2 = 21196) and keeps the dead-man bit clear until the next arm press. One
-  press per sample counts, e-stop before disarm before arm. MANUAL_CONTROL also goes out
+  calibrates, keeps the retries going; DENIED and the like end them). A disarm is a
+  controlled stop in the firmware (it brakes to still, holds, then its motors go off: IEC
+  60204-1 category 1); an e-stop is that disarm with the dead-man bit kept clear until the next
+  arm press; a kill is the forced disarm (param2 = 21196: motors off at once, category 0),
+  also with the dead-man released. One press per sample counts, kill before e-stop before
+  disarm before arm. MANUAL_CONTROL also goes out
   while the rover reports itself armed, so a lost disarm cannot leave it in failsafe with a
   stale reference; with no arm asked for, its dead-man bit is clear. An arm press is one
   ARM command (and its retries) whatever the rover reports: the firmware takes an arm command
@@ -126,7 +129,7 @@ class SessionStatus:
     loss_fraction: float
     """Rover frames missing over the last LOSS_WINDOW_S (0..1)."""
     pending_command: str | None
-    """"arm", "disarm" or "estop" while it waits for its ACK."""
+    """"arm", "disarm", "estop" or "kill" while it waits for its ACK."""
     rssi: int | None
     """RADIO_STATUS rssi of the last one seen (None before one)."""
     remrssi: int | None
@@ -244,11 +247,16 @@ class GcsSession:
         return bytes(out)
 
     def _edges(self, now_s: float, inp: OperatorInput) -> None:
-        if inp.estop:
+        if inp.kill:
             self._armed_intent = False
             self._estop_latched = True
-            self._event(now_s, "warning", "E-STOP: forced disarm sent, dead-man released")
-            self._start(now_s, "estop", 0.0, FORCE_DISARM)
+            self._event(now_s, "warning", "KILL: forced disarm sent (motors off now, it coasts)")
+            self._start(now_s, "kill", 0.0, FORCE_DISARM)
+        elif inp.estop:
+            self._armed_intent = False
+            self._estop_latched = True
+            self._event(now_s, "warning", "E-STOP: controlled stop sent (brake to still, then off)")
+            self._start(now_s, "estop", 0.0, 0.0)
         elif inp.disarm:
             self._armed_intent = False
             self._start(now_s, "disarm", 0.0, 0.0)
@@ -259,7 +267,7 @@ class GcsSession:
 
     def _start(self, now_s: float, kind: str, p1: float, p2: float) -> None:
         pending = self._command
-        if pending is not None and pending.kind == kind and kind != "estop":
+        if pending is not None and pending.kind == kind and kind not in ("estop", "kill"):
             return  # already on its way; a second press does not restart the retries
         self._command = _Command(kind, p1, p2, tries=0, next_s=now_s)
 

@@ -85,8 +85,10 @@ PARAM_NAMES = (
     "calib_gyro_tol_dps", "calib_accel_tol_g", "calib_joint_tol_rad",
     "hold_kp", "hold_kd", "hold_ki",
     "accel_off_x", "accel_off_y", "accel_off_z", "accel_scl_x", "accel_scl_y", "accel_scl_z",
-    "steer_mode", "yaw_rate_max_rad_s", "yaw_curv_per_rad", "yaw_stiff_speed_mps", "head_kp", "head_ki",
-    "head_i_max_rad", "yaw_rate_ki", "yaw_tau_s", "slope_lean_ff", "yaw_min_speed_mps", "steer_lat_rate_max", "lat_kv",
+    "steer_mode", "yaw_rate_max_rad_s", "yaw_curv_per_rad", "yaw_stiff_speed_mps",
+    "head_kp", "head_ki", "head_i_max_rad", "yaw_rate_ki", "yaw_tau_s", "slope_lean_ff",
+    "yaw_min_speed_mps", "steer_lat_rate_max",
+    "brake_decel_mps2", "brake_jerk_tau_s", "brake_current_a", "brake_peak_s", "lat_kv",
 )  # fmt: skip
 
 

@@ -256,3 +256,12 @@ def build_scene(
         eq.active = True
     model = spec.compile()
     return BuiltScene(model=model, start_pos=start, hold_servos=hold_servos, hand=hand)
+
+
+def rolling_mass_kg(model: mujoco.MjModel) -> float:
+    """The rover's mass as a rolling shell sees it, kg: every body's mass plus the shell's
+    inertia about its shaft over R^2 (the pendulum assembly translates with the centre)."""
+    shell = model.body("shell")
+    radius = float(model.geom("shell").size[0])
+    mass = float(sum(model.body_mass[1:]))
+    return mass + float(model.body_inertia[shell.id][1]) / radius**2

@@ -233,7 +233,10 @@ class ClosedLoopPilot:
             dlpf_cfg=fw.dlpf_cfg,
             compute_delay_s=fw.compute_delay_s,
             escon_tau_s=fw.escon_tau_s,
-            full_scale_a=float(self.core.params.current_limit_a),
+            # the ESCON's set-value scale (rc_escon_full_scale): its braking peak if larger
+            full_scale_a=max(
+                float(self.core.params.current_limit_a), float(self.core.params.brake_current_a)
+            ),
         )
         self._lpf = None if self.timing.ideal else ImuLowPass(self.timing, twin.tick_s)
         self._path = None if self.timing.ideal else SetpointPath(self.timing)

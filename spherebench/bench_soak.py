@@ -18,8 +18,10 @@ Figures: ``memory_growth_pct`` (the process's resident set, VmRSS, median of the
 samples against the median of the first three after warm-up), ``frames_lost_unmodelled``
 (rover frames the radio model delivered whole but the ground never decoded: must be 0; frames
 the model lost, by a dropped write or a MAX_RT packet, are counted apart), and the stop after
-the cut: ``failsafe_stop_s`` (cut to disarmed) and ``failsafe_stop_m`` (path from the cut to
-still).
+the cut: ``failsafe_stop_s`` (cut to the first instant the rover is still, |speed| < 0.02 m/s)
+and ``failsafe_stop_m`` (path from the cut to that instant), beside the physics' closed-form
+lower bound (``failsafe.bounds.physics_stop_min_s`` / ``_m``: braking at the pendulum's weight
+torque from the earliest failsafe).
 """
 
 from __future__ import annotations
@@ -236,6 +238,7 @@ def _toml(d: dict[str, Any]) -> str:
 def _fly(sc: Any, twin: Any, pilot: Any, station: Any, t_cut: float, rate: float,
          progress: Callable[[float], None] | None) -> dict[str, Any]:  # fmt: skip
     from sim.firmware import default_params
+    from sim.scene import rolling_mass_kg
 
     n_ticks = round(sc.duration / twin.tick_s)
     per_rss = max(1, round(RSS_PERIOD_S / twin.tick_s))
@@ -293,11 +296,17 @@ def _fly(sc: Any, twin: Any, pilot: Any, station: Any, t_cut: float, rate: float
         "frames": frames,
         "radio_loss": sc.radio.loss,
         "radio_mean_burst": sc.radio.mean_burst,
-        "failsafe_stop_s": stop.disarmed_s,
-        "failsafe_stop_m": stop.distance_m,
+        "failsafe_stop_s": stop.first_still_s,
+        "failsafe_stop_m": stop.first_still_m,
         "failsafe": {
             **dataclasses.asdict(stop),
-            "bounds": stop_bounds(stop.speed_at_cut, params, sc.drive.command_period, twin.tick_s),
+            "bounds": stop_bounds(
+                stop.speed_at_cut,
+                params,
+                sc.drive.command_period,
+                twin.tick_s,
+                rolling_mass_kg(twin.model),
+            ),
         },
         "gcs_link_lost_after_cut_s": None if link_lost_at is None else link_lost_at - t_cut,
         "gcs": gcs,
@@ -330,11 +339,11 @@ def format_soak(r: dict[str, Any]) -> str:
          f"({fr['in_flight_at_end']} in flight at the end)"),
         ("frames_lost_unmodelled", f"{r['frames_lost_unmodelled']} "
          f"(phantom {r['frames_phantom']})"),
-        ("failsafe_stop_s", f"{f(r['failsafe_stop_s'])} s cut -> disarmed (failsafe after "
-         f"{f(fs['failsafe_s'])} s, still after {f(fs['still_s'])} s; bound <= "
-         f"{b['disarmed_max_s']:.2f} s)"),
+        ("failsafe_stop_s", f"{f(r['failsafe_stop_s'])} s cut -> still (failsafe after "
+         f"{f(fs['failsafe_s'])} s; closed form >= {b['physics_stop_min_s']:.2f} s; still for "
+         f"good {f(fs['still_s'])} s, disarmed {f(fs['disarmed_s'])} s)"),
         ("failsafe_stop_m", f"{r['failsafe_stop_m']:.2f} m from {fs['speed_at_cut']:.2f} m/s "
-         f"(closed form >= {b['distance_min_m']:.2f} m)"),
+         f"(closed form >= {b['physics_stop_min_m']:.2f} m)"),
         ("gcs link lost after cut", f"{f(r['gcs_link_lost_after_cut_s'])} s"),
     ]  # fmt: skip
     w = max(len(k) for k, _ in rows)

@@ -111,9 +111,11 @@ class StopFigures:
     t_cut: float
     speed_at_cut: float
     failsafe_s: float | None
-    still_s: float | None
+    first_still_s: float | None  # the first instant |speed| < still after the cut
+    first_still_m: float  # path from the cut to that instant, m
+    still_s: float | None  # still from then on
     disarmed_s: float | None
-    distance_m: float
+    distance_m: float  # path from the cut to still from then on, m
 
 
 def stop_after_cut(
@@ -137,36 +139,70 @@ def stop_after_cut(
     moving = np.flatnonzero((np.abs(speed) >= still_mps) & after)
     k_still = int(moving[-1]) + 1 if moving.size else k0
     still = float(t[k_still] - t_cut) if k_still < len(t) else None
-    k_end = min(k_still, len(t) - 1)
-    path = float(np.sum(np.hypot(np.diff(x[k0 : k_end + 1]), np.diff(y[k0 : k_end + 1]))))
+    steps = np.hypot(np.diff(x), np.diff(y))
+
+    def path_to(k: int) -> float:
+        return float(np.sum(steps[k0 : min(k, len(t) - 1)]))
+
+    slow = np.flatnonzero((np.abs(speed) < still_mps) & after)
+    k_first = int(slow[0]) if slow.size else len(t)
     return StopFigures(
         t_cut=t_cut,
         speed_at_cut=float(speed[k0]),
         failsafe_s=first(mode == 3),
+        first_still_s=float(t[k_first] - t_cut) if slow.size else None,
+        first_still_m=path_to(k_first),
         still_s=still,
         disarmed_s=first(mode == 1),
-        distance_m=path,
+        distance_m=path_to(k_still),
     )
 
 
+ESCON_PEAK_A = 15.0
+"""ESCON 50/5 peak current (4 s), A: what the drives could give at the most."""
+
+
+def braking_limit_mps2(params: dict[str, float], rolling_mass_kg: float) -> float:
+    """The hardest steady deceleration the drives could give, m/s^2, whatever the firmware's
+    own limit: the joint torque that brakes the shell is at most the pendulum's weight torque
+    m g l (held at 90 deg; more would swing it over) and at most both motors at the ESCON's
+    15 A peak (2 k I), over the shell radius and the rolling mass (M + I_shell / R^2). At
+    15 A the weight torque is the smaller, so this is the pendulum's limit."""
+    torque = min(params["pendulum_weight_nm"], 2.0 * params["torque_per_amp"] * ESCON_PEAK_A)
+    return torque / (params["shell_radius_m"] * rolling_mass_kg)
+
+
 def stop_bounds(
-    v0: float, params: dict[str, float], command_period_s: float, sample_s: float = 0.0
+    v0: float,
+    params: dict[str, float],
+    command_period_s: float,
+    sample_s: float = 0.0,
+    rolling_mass_kg: float | None = None,
 ) -> dict[str, float]:
     """Closed-form bounds on the stop from ``v0`` (m/s) with the core's ``params``
     (sim.firmware.default_params names): the last command is at most one command period old at
     the cut, so failsafe comes in [timeout - period, timeout + tick]; the speed reference then
-    slews down at most at ``accel_max_mps2``, so the path is at least the coasting plus
-    v0^2 / (2 a_max); disarmed at most the failsafe, the README's 2 % settling target of a
-    2.5 m/s step and ``still_time_s`` later. ``sample_s``: how late the samples may see a
-    change (their period), added to the upper bounds."""
+    slews down at most at ``brake_decel_mps2``, so the path is at least the coasting plus
+    v0^2 / (2 a_slew); disarmed at most the failsafe, the README's 2 % settling target of a
+    2.5 m/s step and ``still_time_s`` later. With ``rolling_mass_kg`` also the physics' own
+    bound, whatever the controller: braking at ``braking_limit_mps2`` from the earliest
+    failsafe, time >= coasting + v0 / a and path >= coasting + v0^2 / (2 a). ``sample_s``:
+    how late the samples may see a change (their period), added to the upper bounds."""
     timeout, tick = params["failsafe_timeout_s"], params["tick_s"]
-    a_max = params["accel_max_mps2"]
-    return {
-        "failsafe_min_s": timeout - command_period_s,
+    a_slew = params["brake_decel_mps2"]
+    coast = timeout - command_period_s
+    out = {
+        "failsafe_min_s": coast,
         "failsafe_max_s": timeout + tick + sample_s,
-        "distance_min_m": abs(v0) * (timeout - command_period_s) + v0 * v0 / (2.0 * a_max),
+        "distance_min_m": abs(v0) * coast + v0 * v0 / (2.0 * a_slew),
         "disarmed_max_s": timeout + 2 * tick + TARGET_SETTLE_S + params["still_time_s"] + sample_s,
     }
+    if rolling_mass_kg is not None:
+        a = braking_limit_mps2(params, rolling_mass_kg)
+        out["braking_limit_mps2"] = a
+        out["physics_stop_min_s"] = coast + abs(v0) / a
+        out["physics_stop_min_m"] = abs(v0) * coast + v0 * v0 / (2.0 * a)
+    return out
 
 
 def memory_growth_pct(samples: Sequence[tuple[float, int]], warmup_s: float) -> float | None:

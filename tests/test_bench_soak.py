@@ -61,8 +61,11 @@ def test_failsafe_stop_after_the_cut_is_within_closed_form_bounds(report: dict[s
     b = fs["bounds"]
     assert fs["speed_at_cut"] == pytest.approx(2.5, abs=0.1)
     assert b["failsafe_min_s"] <= fs["failsafe_s"] <= b["failsafe_max_s"]
-    assert fs["still_s"] <= report["failsafe_stop_s"] <= b["disarmed_max_s"]
-    assert report["failsafe_stop_m"] >= b["distance_min_m"]
+    # still (the first instant below 0.02 m/s) within 3.0 s and 3.5 m of the loss, and no
+    # sooner than braking at the pendulum's weight torque from the earliest failsafe allows
+    assert b["physics_stop_min_s"] <= report["failsafe_stop_s"] <= 3.0
+    assert b["physics_stop_min_m"] <= report["failsafe_stop_m"] <= 3.5
+    assert report["failsafe_stop_s"] <= fs["still_s"] <= fs["disarmed_s"] <= b["disarmed_max_s"]
     # the ground station saw the link go within 3.5 s of the last heartbeat (<= 1 s before)
     assert 0.0 < report["gcs_link_lost_after_cut_s"] <= 3.5 + 0.01
 

@@ -12,6 +12,8 @@ import pytest
 from sim.firmware import default_params
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
+from sim.scene import rolling_mass_kg
+from sim.twin import Twin
 from spherebench.soak_figures import StopFigures, stop_after_cut, stop_bounds
 
 FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
@@ -27,7 +29,11 @@ def stop() -> tuple[StopFigures, dict[str, float]]:
     s = stop_after_cut(
         tr["t"], tr["speed"], tr["x"], tr["y"], tr["fw_mode"], t_cut, params["still_speed_mps"]
     )
-    bounds = stop_bounds(s.speed_at_cut, params, sc.drive.command_period, sc.trace_period)
+    mass = rolling_mass_kg(Twin(sc).model)
+    bounds = stop_bounds(s.speed_at_cut, params, sc.drive.command_period, sc.trace_period, mass)
+    after = tr["t"] >= t_cut
+    bounds["max_pendulum_deg_after_cut"] = float(abs(tr["forward_deg"][after]).max())
+    bounds["max_motor_current_a"] = float(res.summary["metrics"]["max_motor_current_a"])
     fig = {"fault": "radio_loss_2p5mps", **s.__dict__, "bounds": bounds}
     d_min = bounds["distance_min_m"]
     print(f"\nradio loss at {s.speed_at_cut:.2f} m/s: failsafe after {s.failsafe_s:.2f} s, "
@@ -61,8 +67,22 @@ def test_stopping_distance_is_no_shorter_than_the_slew_limit_allows(
     stop: tuple[StopFigures, dict],
 ) -> None:
     s, b = stop
-    a_max = default_params()["accel_max_mps2"]
+    a_max = default_params()["brake_decel_mps2"]
     assert s.distance_m >= b["distance_min_m"]
     # and no longer than coasting to the failsafe plus braking at half the slew limit
     assert s.distance_m <= s.speed_at_cut * b["failsafe_max_s"] + s.speed_at_cut**2 / a_max
     assert math.isfinite(s.distance_m)
+
+
+def test_braking_stops_within_3_s_and_3p5_m_of_the_loss_no_sooner_than_physics_allows(
+    stop: tuple[StopFigures, dict],
+) -> None:
+    s, b = stop
+    assert s.first_still_s is not None
+    assert b["physics_stop_min_s"] <= s.first_still_s <= 3.0
+    assert b["physics_stop_min_m"] <= s.first_still_m <= 3.5
+    # at the firmware's braking current, and the pendulum well short of 90 deg (where its
+    # weight could not brake more, and beyond which it would swing over)
+    p = default_params()
+    assert b["max_motor_current_a"] <= p["brake_current_a"] + 1e-6
+    assert b["max_pendulum_deg_after_cut"] < 70.0

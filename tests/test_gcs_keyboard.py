@@ -13,6 +13,7 @@ from groundstation.keyboard import (
     LATERAL_STEP_DEG,
     SPEED_STEP_MPS,
     KeyboardInput,
+    KeyboardState,
     KeyDecoder,
 )
 from groundstation.operator_input import InputError
@@ -143,3 +144,14 @@ def test_not_a_terminal_is_one_line_naming_the_fix():
         "keyboard input needs a terminal and stdin is not a tty: "
         "run in a terminal or use --script FILE"
     )
+
+
+def test_shift_k_is_the_kill_and_space_the_controlled_e_stop():
+    dec, state = KeyDecoder(), KeyboardState()
+    state.apply(dec.feed(b"\rww"))
+    stop = state.apply(dec.feed(b" "))
+    assert stop.estop and not stop.kill and not stop.enable and stop.speed_mps == 0.0
+    state.apply(dec.feed(b"\rw"))
+    kill = state.apply(dec.feed(b"K"))
+    assert kill.kill and not kill.estop and not kill.enable and kill.speed_mps == 0.0
+    assert not state.apply(dec.feed(b"k")).kill  # lower case is not a kill: it takes a shift

@@ -249,18 +249,21 @@ def test_link_goes_lost_3_5_s_after_the_last_heartbeat_and_comes_back():
     assert bench.core.mode == "armed"  # the uplink never stopped: no failsafe
 
 
-def test_estop_disarms_the_rover_in_the_same_tick_and_holds_the_dead_man_released():
+def test_estop_is_a_controlled_stop_that_disarms_once_still_with_the_dead_man_released():
     bench = Bench()
     _arm_at(bench, 1.5)
     bench.run_until(3.0, _hold(speed=1.0, lateral_deg=5.0))
     assert bench.core.mode == "armed"
     k_stop = bench.k
     bench.step(OperatorInput(1.0, 5.0, enable=True, estop=True, source="test"))
-    assert bench.core.mode == "disarmed"
+    assert bench.core.mode == "failsafe"  # braking to still (this rover is at rest already)
     cmd = [m for k, m in bench.sent("COMMAND_LONG") if k == k_stop]
-    assert len(cmd) == 1 and cmd[0].param1 == 0.0 and cmd[0].param2 == FORCE_DISARM
+    assert len(cmd) == 1 and cmd[0].param1 == 0.0 and cmd[0].param2 == 0.0
     bench.run_until(5.0, _hold(speed=1.0, lateral_deg=5.0))
-    assert bench.core.mode == "disarmed"
+    assert bench.core.mode == "disarmed"  # still for still_time_s: motors off
+    # while it braked, the stick said stop: the dead-man stayed released
+    after = [m for k, m in bench.sent("MANUAL_CONTROL") if k > k_stop]
+    assert after and all(not m.buttons & dialect.SB_MANUAL_BUTTON_ENABLE for m in after)
     assert "estop accepted by the rover" in bench.texts()
     # arming again clears the latch: the dead-man counts again
     bench.step(OperatorInput(1.0, 5.0, enable=True, arm=True, source="test"))
@@ -269,14 +272,14 @@ def test_estop_disarms_the_rover_in_the_same_tick_and_holds_the_dead_man_release
     assert bench.sent("MANUAL_CONTROL")[-1][1].buttons & dialect.SB_MANUAL_BUTTON_ENABLE
 
 
-def test_an_estop_whose_command_is_lost_releases_the_dead_man_until_the_retry_disarms():
+def test_a_kill_whose_command_is_lost_releases_the_dead_man_until_the_retry_disarms():
     state = {"armed_seen": False, "dropped": False}
 
     def up(frames: list, t: float) -> list:
         out = []
         for m in frames:
-            estop = m.get_type() == "COMMAND_LONG" and m.param2 == FORCE_DISARM
-            if estop and not state["dropped"]:
+            kill = m.get_type() == "COMMAND_LONG" and m.param2 == FORCE_DISARM
+            if kill and not state["dropped"]:
                 state["dropped"] = True
                 continue
             out.append(m)
@@ -286,7 +289,7 @@ def test_an_estop_whose_command_is_lost_releases_the_dead_man_until_the_retry_di
     _arm_at(bench, 1.5)
     bench.run_until(3.0, _hold(speed=1.0))
     k_stop = bench.k
-    bench.step(OperatorInput(1.0, 0.0, enable=True, estop=True, source="test"))
+    bench.step(OperatorInput(1.0, 0.0, enable=True, kill=True, source="test"))
     assert bench.core.mode == "armed"  # the forced disarm was lost on the way
     bench.run_until(3.45, _hold(speed=1.0))
     after = [m for k, m in bench.sent("MANUAL_CONTROL") if k >= k_stop]
@@ -440,13 +443,17 @@ def test_radio_status_from_the_ground_radio_is_kept_and_not_counted_as_rover_fra
     assert status.frames_received == 0 and status.link_state == "lost"
 
 
-def test_simultaneous_presses_count_estop_first_and_none_before_arming_sends_no_manual():
+def test_simultaneous_presses_count_kill_then_estop_first_and_none_before_arming_sends_no_manual():
     session = GcsSession()
     codec = MavCodec(1, 1)
-    sent = codec.feed(session.tick(0.0, OperatorInput(arm=True, disarm=True, estop=True)))
+    press = OperatorInput(arm=True, disarm=True, estop=True, kill=True)
+    sent = codec.feed(session.tick(0.0, press))
     cmds = [m for m in sent if m.get_type() == "COMMAND_LONG"]
-    assert len(cmds) == 1 and cmds[0].param2 == FORCE_DISARM
+    assert len(cmds) == 1 and cmds[0].param2 == FORCE_DISARM  # the kill wins
     assert not any(m.get_type() == "MANUAL_CONTROL" for m in sent)
+    sent = codec.feed(GcsSession().tick(0.0, OperatorInput(arm=True, disarm=True, estop=True)))
+    cmds = [m for m in sent if m.get_type() == "COMMAND_LONG"]
+    assert len(cmds) == 1 and cmds[0].param1 == 0.0 and cmds[0].param2 == 0.0  # the e-stop
 
 
 def _rover_heartbeat(armed: bool):

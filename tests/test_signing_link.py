@@ -21,6 +21,7 @@ AT_REST = [0, 0, 0, 0, 0, 8192, 0, 0, 0, 0, 0, 8192]  # raw IMU counts: 1 g on z
 ADC_30V_0A = [767, 512]
 T_ARM = 1.5  # after the core's 1 s calibration
 T_DISARM = 5.0
+STILL_TIME_S = default_params()["still_time_s"]  # a disarm brakes until still this long
 SPEED = 1.0
 
 
@@ -145,7 +146,10 @@ def test_rover_follows_only_the_signed_ground_station_and_counts_strangers_by_re
     # armed within a tick of our arm press, and never disarmed by the strangers' forced disarms
     assert link.modes[k_arm] == "armed"
     assert set(link.modes[k_arm:k_disarm]) == {"armed"}
-    assert link.modes[k_disarm] == "disarmed"
+    # our disarm is a controlled stop: braking (at rest here), then disarmed once still
+    k_off = k_disarm + round(STILL_TIME_S / TICK) + 2
+    assert link.modes[k_disarm] == "failsafe"
+    assert link.modes[k_off] == "disarmed"
     # the shaped reference climbs steadily to our 1 m/s, never bent by the strangers' full
     # reverse (-2.5 m/s)
     refs = np.array(link.speed_refs[k_arm:k_disarm])
@@ -153,7 +157,8 @@ def test_rover_follows_only_the_signed_ground_station_and_counts_strangers_by_re
     assert np.all(np.diff(refs) >= 0.0)
     assert abs(refs[-1] - SPEED) < 0.01
     # the replayed arm commands and drive frames never re-arm it
-    assert set(link.modes[k_disarm:]) == {"disarmed"}
+    assert "armed" not in link.modes[k_disarm:]
+    assert set(link.modes[k_off:]) == {"disarmed"}
     c = link.core.link_counters()
     assert sent["replay"] > 0 and sent["bad"] > 0 and sent["unsigned"] > 0
     assert (c["sign_unsigned"], c["sign_bad"], c["sign_replay"]) == (
@@ -279,8 +284,13 @@ def test_the_ground_stations_uplink_fits_one_check_per_tick():
     first_armed = modes.index("armed")
     assert k_arm <= first_armed <= k_arm + 1
     assert set(modes[first_armed:k_disarm]) == {"armed"}
-    assert modes.index("disarmed", k_disarm) <= k_disarm + 1
-    assert set(modes[k_disarm + 2 :]) == {"disarmed"}
+    # the disarm is taken within two ticks (a controlled stop: braking, at rest here), and the
+    # motors are off once the rover has been still for still_time_s
+    k_stop = modes.index("failsafe", k_disarm)
+    assert k_stop <= k_disarm + 1
+    k_off = modes.index("disarmed", k_stop)
+    assert k_off <= k_stop + round(STILL_TIME_S / TICK) + 1
+    assert set(modes[k_off:]) == {"disarmed"}
     c = link.core.link_counters()
     assert (c["sign_unsigned"], c["sign_bad"], c["sign_replay"]) == (0, 0, 0)
     # skipped: at most one frame per tick in which the ground sent three (HEARTBEAT, command,

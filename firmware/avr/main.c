@@ -205,7 +205,7 @@ static void sensors_read(rc_inputs *s, uint32_t t_us) {
 static __attribute__((noinline)) void core_boot(void) {
     rc_params p;
     rc_params_default(&p);
-    escon_avr_init(p.current_limit_a);
+    escon_avr_init(rc_escon_full_scale(&p));
     if (rc_init(&core, &p) != 0 || (uint32_t)(p.tick_s * 1e6f + 0.5f) != TICK_AVR_PERIOD_US) {
         for (;;) {}
     }

@@ -34,7 +34,8 @@ enum rc_mode {
     RC_MODE_CALIBRATING = 0, /* boot: joint held, averaging gyro offsets at rest, arming refused */
     RC_MODE_DISARMED = 1,    /* motors off (zero current) */
     RC_MODE_ARMED = 2,       /* speed and lateral control running */
-    RC_MODE_FAILSAFE = 3     /* no valid command: braking to 0 m/s, disarms once still */
+    RC_MODE_FAILSAFE = 3     /* no valid command, or a disarm while rolling: braking to 0 m/s
+                                as hard as the drives allow, disarms once still */
 };
 
 /* Where the boot calibration stands (rc_outputs.calib_state): it completes only after
@@ -118,7 +119,7 @@ typedef struct {
     float torque_per_amp;          /* joint torque per motor amp, N m/A (N kT eta) */
     float pendulum_weight_nm;      /* forward gravity torque at 90 deg, N m (m g l of assembly) */
     float lateral_weight_nm;       /* lateral gravity torque at 90 deg, N m (pendulum only) */
-    float current_limit_a;         /* per-motor setpoint limit, A */
+    float current_limit_a;         /* per-motor setpoint limit, A (the ESCON's continuous) */
     /* sensor scaling */
     float gyro_lsb_per_dps;        /* MPU-6050 gyro sensitivity, LSB/(deg/s) */
     float accel_lsb_per_g;         /* MPU-6050 accel sensitivity, LSB/g */
@@ -190,6 +191,12 @@ typedef struct {
     float slope_lean_ff;           /* joint lean to go straight per rad of static world lean */
     float yaw_min_speed_mps;       /* below |speed| this the heading loop lets go, m/s */
     float steer_lat_rate_max;      /* lateral reference slew limit, yaw_rate steering, rad/s */
+    /* braking to a stop (failsafe, or a disarm while rolling: IEC 60204-1 stop category 1) */
+    float brake_decel_mps2;        /* speed reference slew while braking, m/s^2 */
+    float brake_jerk_tau_s;        /* its smoothing, s */
+    float brake_current_a;         /* per-motor limit while braking, A (ESCON peak; its set
+                                      value scale is the larger of this and current_limit_a) */
+    float brake_peak_s;            /* longest time above current_limit_a, s (ESCON: 4 s) */
     float lat_kv;                  /* lateral lean per rad/s of shell roll rate, rad s (damps the
                                       ball's sideways rolling across a slope; yaw_rate steering) */
 } rc_params;
@@ -251,6 +258,7 @@ typedef struct {
     float heading_ref;          /* held heading, rad (wrapped) */
     float yaw_rate_ref;         /* yaw-rate reference after its slew, rad/s */
     float head_int;             /* heading integral's lateral contribution, rad */
+    float peak_used_s;          /* time spent above current_limit_a, s (refills at rest) */
     /* pack protection */
     float low_v_s;              /* time the pack has read below pack_low_v, s */
     uint8_t low_voltage;        /* 1 once the low-voltage stop latched */
@@ -263,8 +271,9 @@ typedef struct {
     float speed_mps;    /* shell-centre speed reference along the heading, m/s */
     float steer;        /* steer_mode yaw_rate: yaw-rate reference, rad/s (+ = left);
                            steer_mode lateral: lateral joint angle reference, rad (+ = +y) */
-    uint8_t arm;        /* 1 = armed requested, 0 = disarm */
-    uint8_t pad[3];
+    uint8_t arm;        /* 1 = armed requested, 0 = disarm: brake to still, then motors off */
+    uint8_t kill;       /* with arm = 0: motors off at once (stop category 0) */
+    uint8_t pad[2];
 } rc_command;
 
 /* Fill p with the tuned defaults. */
@@ -279,6 +288,10 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out);
 /* sizeof(rc_ctx), sizeof(rc_inputs), sizeof(rc_outputs), sizeof(rc_params): lets a loader
  * check its struct layouts against the library it opened. */
 uint32_t rc_sizeof(int which);
+
+/* The ESCON set-value full scale p asks for, A: the larger of the continuous and the braking
+ * limit (the drive's analog/PWM scaling is set to it in ESCON Studio). */
+float rc_escon_full_scale(const rc_params *p);
 
 /* RC_ABI_VERSION of the build: bumped whenever a struct above changes shape. */
 uint32_t rc_abi_version(void);

@@ -153,7 +153,8 @@ typedef struct {
     float shell_angle_rad;      /* integrated shell spin about the shaft (ATTITUDE pitch) */
     uint32_t last_tx_us;
     uint8_t tx_started;
-    uint8_t pad[3];
+    uint8_t kill_requested;     /* the command being delivered is a forced disarm */
+    uint8_t pad[2];
 } rc_link;
 
 /* Reset the link state; sysid/compid are this rover's MAVLink ids. */

@@ -83,9 +83,9 @@ static float slew(float x, float target, float rate, float dt) {
 
 /* Joint currents from the two joint torques: forward first, lateral gets the headroom left.
  * Sets the saturation flags of each axis. */
-static void mix_currents(const rc_params *p, float tau_f, float tau_l, rc_outputs *out, int *sat_f,
+static void mix_currents(const rc_params *p, float lim, float tau_f, float tau_l, rc_outputs *out,
+                         int *sat_f,
                 int *sat_l) {
-    const float lim = p->current_limit_a;
     const float inv2 = 0.5f / p->torque_per_amp;
     const float ic_raw = tau_f * inv2, id_raw = tau_l * inv2;
     const float ic = rc_clampf(ic_raw, -lim, lim);
@@ -103,7 +103,7 @@ void rc_ctl_hold(rc_ctx *c, float dt, rc_outputs *out) {
     float tau[2];
     for (int k = 0; k < 2; ++k) tau[k] = -(p->hold_kp * q[k] + p->hold_kd * w[k] + c->hold_int[k]);
     int sat_f, sat_l;
-    mix_currents(p, tau[0], tau[1], out, &sat_f, &sat_l);
+    mix_currents(p, p->current_limit_a, tau[0], tau[1], out, &sat_f, &sat_l);
     const int sat[2] = {sat_f, sat_l};
     for (int k = 0; k < 2; ++k) {
         if (!sat[k]) c->hold_int[k] += p->hold_ki * q[k] * dt;
@@ -174,13 +174,14 @@ static float heading_loop(rc_ctx *c, float yaw_rate_cmd, float dt) {
     return rc_clampf(lean, -p->lateral_max_rad, p->lateral_max_rad);
 }
 
-void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outputs *out) {
+void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, int braking, float dt,
+                 rc_outputs *out) {
     const rc_params *p = &c->p;
 
-    /* reference prefilter */
-    c->v_slew = slew(c->v_slew, speed_cmd, p->accel_max_mps2, dt);
+    /* reference prefilter; a stop slews at the braking rate */
+    c->v_slew = slew(c->v_slew, speed_cmd, braking ? p->brake_decel_mps2 : p->accel_max_mps2, dt);
     const float v_ref_prev = c->v_ref;
-    c->v_ref = rc_lowpass(c->v_ref, c->v_slew, dt, p->jerk_tau_s);
+    c->v_ref = rc_lowpass(c->v_ref, c->v_slew, dt, braking ? p->brake_jerk_tau_s : p->jerk_tau_s);
     c->a_ref = (c->v_ref - v_ref_prev) / dt;
     const float lat_prev = c->lat_ref;
     if (rc_steer_is_lateral(p)) {
@@ -215,9 +216,20 @@ void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outpu
                         c->lat_rate_int;
 
     /* mixing and saturation: forward first, lateral gets the headroom left */
+    /* the ESCON's peak current while braking, for at most brake_peak_s (it refills at the
+     * same rate over 20 s, as the drive's own thermal model lets the motor cool) */
+    const int peak = braking && c->peak_used_s < p->brake_peak_s;
+    const float lim = peak ? rc_escon_full_scale(p) : p->current_limit_a;
     int sat_f, sat_l;
-    mix_currents(p, tau_f, tau_l, out, &sat_f, &sat_l);
+    mix_currents(p, lim, tau_f, tau_l, out, &sat_f, &sat_l);
     sat_f = sat_f || (cmd != unsat);
+    const float i_max = rc_absf(out->current_a[0]) > rc_absf(out->current_a[1])
+                            ? rc_absf(out->current_a[0])
+                            : rc_absf(out->current_a[1]);
+    c->peak_used_s = i_max > p->current_limit_a
+                         ? c->peak_used_s + dt
+                         : rc_clampf(c->peak_used_s - dt * p->brake_peak_s / 20.0f, 0.0f,
+                                     p->brake_peak_s);
 
     /* integrators, frozen while their output is clipped in the integrating direction */
     const float di = fki * p->speed_ki * e * dt;

@@ -94,6 +94,15 @@ void rc_params_default(rc_params *p) {
     p->yaw_min_speed_mps = 0.1f;
     p->steer_lat_rate_max = 0.3f;
     p->lat_kv = 0.25f;
+
+    p->brake_decel_mps2 = 2.5f;
+    p->brake_jerk_tau_s = 0.1f;
+    /* The ESCON 50/5 allows 15 A for 4 s, but only with its set-value scale at 15 A, which
+     * triples the current step (12.5 -> 37.5 mA) and costs the lateral step its 3 s settling.
+     * Braking from 2.5 m/s is the same at 5 A and 15 A in the twin (still after 1.43 s either
+     * way: the pendulum's swing limits it), so the default keeps the 5 A scale. */
+    p->brake_current_a = 5.0f;
+    p->brake_peak_s = 4.0f;
 }
 
 float rc_steer_full_scale(const rc_params *p) {
@@ -120,7 +129,7 @@ int rc_params_valid(const rc_params *p) {
         p->speed_err_scale, p->speed_derr_scale, p->failsafe_timeout_s,
         p->calib_gyro_tol_dps, p->calib_accel_tol_g, p->calib_joint_tol_rad,
         p->yaw_rate_max_rad_s, p->yaw_curv_per_rad, p->yaw_min_speed_mps, p->steer_lat_rate_max,
-        p->yaw_stiff_speed_mps,
+        p->yaw_stiff_speed_mps, p->brake_decel_mps2, p->brake_current_a,
         p->accel_scl_x, p->accel_scl_y, p->accel_scl_z,
     };
     for (unsigned k = 0; k < sizeof must_be_positive / sizeof must_be_positive[0]; ++k) {
@@ -132,7 +141,8 @@ int rc_params_valid(const rc_params *p) {
            p->pack_low_s >= 0.0f && p->hold_kp >= 0.0f && p->hold_kd >= 0.0f &&
            p->hold_ki >= 0.0f && p->head_kp >= 0.0f && p->head_ki >= 0.0f &&
            p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f &&
-           p->yaw_rate_ki >= 0.0f;
+           p->yaw_rate_ki >= 0.0f &&
+           p->brake_jerk_tau_s >= 0.0f && p->brake_peak_s >= 0.0f;
 }
 
 int rc_init(rc_ctx *ctx, const rc_params *p) {
@@ -166,7 +176,12 @@ int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
     ctx->have_command = 1;
     if (!cmd->arm) {
         ctx->arm_latch = 0;
-        if (ctx->mode != RC_MODE_CALIBRATING) ctx->mode = RC_MODE_DISARMED;
+        if (ctx->mode == RC_MODE_ARMED && !cmd->kill) {
+            ctx->mode = RC_MODE_FAILSAFE; /* a controlled stop: brake, then disarm once still */
+            ctx->still_s = 0.0f;
+        } else if (ctx->mode != RC_MODE_CALIBRATING && (ctx->mode != RC_MODE_FAILSAFE || cmd->kill)) {
+            ctx->mode = RC_MODE_DISARMED;
+        }
     } else if (ctx->mode == RC_MODE_FAILSAFE) {
         ctx->mode = RC_MODE_ARMED; /* link back before the rover stopped: resume */
     } else if (ctx->mode == RC_MODE_DISARMED && !ctx->arm_latch) {
@@ -243,9 +258,9 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
         ctx->still_s = 0.0f;
     }
     if (ctx->mode == RC_MODE_ARMED) {
-        rc_ctl_step(ctx, ctx->cmd_speed_mps, ctx->cmd_steer, dt, out);
+        rc_ctl_step(ctx, ctx->cmd_speed_mps, ctx->cmd_steer, 0, dt, out);
     } else if (ctx->mode == RC_MODE_FAILSAFE) {
-        rc_ctl_step(ctx, 0.0f, 0.0f, dt, out);
+        rc_ctl_step(ctx, 0.0f, 0.0f, 1, dt, out);
         ctx->still_s = fabsf(ctx->speed) < p->still_speed_mps ? ctx->still_s + dt : 0.0f;
         if (ctx->still_s >= p->still_time_s) {
             ctx->mode = RC_MODE_DISARMED;
@@ -256,6 +271,10 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
     out->mode = ctx->mode;
     out->command_status = ctx->command_status;
     fill_estimates(ctx, out);
+}
+
+float rc_escon_full_scale(const rc_params *p) {
+    return p->brake_current_a > p->current_limit_a ? p->brake_current_a : p->current_limit_a;
 }
 
 uint32_t rc_abi_version(void) { return RC_ABI_VERSION; }

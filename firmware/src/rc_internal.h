@@ -49,7 +49,10 @@ void rc_fuzzy_gains(float e_norm, float de_norm, float *kp, float *ki, float *kd
 
 /* Controllers (rc_control.c): reference prefilter, speed and lateral loops, mixing. */
 void rc_ctl_reset(rc_ctx *c);
-void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, float dt, rc_outputs *out);
+/* braking: a stop (failsafe or a disarm while rolling), at brake_decel_mps2 and up to
+ * brake_current_a for at most brake_peak_s */
+void rc_ctl_step(rc_ctx *c, float speed_cmd, float steer_cmd, int braking, float dt,
+                 rc_outputs *out);
 /* Joint hold while calibrating: both joints at their boot encoder angles. */
 void rc_ctl_hold(rc_ctx *c, float dt, rc_outputs *out);
 

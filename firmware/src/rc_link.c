@@ -68,7 +68,8 @@ static const param_entry PARAMS[] RC_PARAM_FLASH = {
     P("HEAD_KP", head_kp), P("HEAD_KI", head_ki), P("HEAD_I_MAX", head_i_max_rad),
     P("YAW_RATE_KI", yaw_rate_ki), P("YAW_TAU", yaw_tau_s), P("SLOPE_LEAN_FF", slope_lean_ff),
     P("YAW_MIN_SPD", yaw_min_speed_mps), P("STEER_LAT_RATE", steer_lat_rate_max),
-    P("LAT_KV", lat_kv),
+    P("BRK_DECEL", brake_decel_mps2), P("BRK_JERK_TAU", brake_jerk_tau_s),
+    R("BRK_CURR_A", brake_current_a), P("BRK_PEAK_S", brake_peak_s), P("LAT_KV", lat_kv),
 };
 #undef P
 #undef R
@@ -271,6 +272,8 @@ static int send_command(rc_link *link, rc_ctx *core, uint32_t now_us) {
     c.speed_mps = link->speed_ref;
     c.steer = link->steer_ref;
     c.arm = link->arm_requested;
+    c.kill = link->kill_requested;
+    link->kill_requested = 0;
     return rc_command_set(core, &c, now_us);
 }
 
@@ -309,6 +312,9 @@ static void on_command_long(rc_link *link, rc_ctx *core, const mavlink_message_t
         return;
     }
     const int arm = cmd.param1 > 0.5f;
+    /* a disarm brakes to a stop first; the forced disarm (param2 = 21196, as ArduPilot and
+     * QGroundControl's emergency stop send it) cuts the motors at once */
+    link->kill_requested = (uint8_t)(!arm && cmd.param2 > 21195.5f && cmd.param2 < 21196.5f);
     if (arm && core->mode == RC_MODE_CALIBRATING) {
         link->ack_result = MAV_RESULT_TEMPORARILY_REJECTED;
         return;
@@ -322,8 +328,8 @@ static void on_command_long(rc_link *link, rc_ctx *core, const mavlink_message_t
         link->speed_ref = link->steer_ref = 0.0f;
     }
     const int status = send_command(link, core, now_us);
-    const int ok = status == RC_CMD_OK &&
-                   (arm ? core->mode == RC_MODE_ARMED : core->mode == RC_MODE_DISARMED);
+    const int stopping = core->mode == RC_MODE_FAILSAFE || core->mode == RC_MODE_DISARMED;
+    const int ok = status == RC_CMD_OK && (arm ? core->mode == RC_MODE_ARMED : stopping);
     link->ack_result = ok ? MAV_RESULT_ACCEPTED : MAV_RESULT_DENIED;
 }
 

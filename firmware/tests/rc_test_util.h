@@ -98,6 +98,14 @@ static inline int rig_command(rig *r, float speed, float lateral, int arm) {
     return rc_command_set(&r->ctx, &c, r->in.t_us);
 }
 
+/* A forced disarm (motors off at once), stamped like rig_command. */
+static inline int rig_kill(rig *r) {
+    rc_command c;
+    memset(&c, 0, sizeof c);
+    c.kill = 1;
+    return rc_command_set(&r->ctx, &c, r->in.t_us);
+}
+
 /* Ticks through boot calibration; returns how many ticks it took. */
 static inline int rig_calibrate(rig *r) {
     const int limit = rig_ticks_for(r, r->p.calibration_s) + 10;

@@ -121,7 +121,7 @@ static void mix(const rc_params *p, double ic_want, double id_want, rc_outputs *
     c.q_lat_rate = (float)(-id_want * two_kt / p->lat_kr);
     rc_ctl_reset(&c);
     memset(out, 0, sizeof *out);
-    rc_ctl_step(&c, 0.0f, 0.0f, p->tick_s, out);
+    rc_ctl_step(&c, 0.0f, 0.0f, 0, p->tick_s, out);
 }
 
 static double clampd(double x, double lim) { return x < -lim ? -lim : (x > lim ? lim : x); }
@@ -210,7 +210,7 @@ static void test_speed_integral_freezes_while_forward_current_clips(void **state
     rc_ctl_reset(&c);
     rc_outputs out;
     for (int k = 0; k < 200; ++k) {
-        rc_ctl_step(&c, 1.0f, 0.0f, p.tick_s, &out);
+        rc_ctl_step(&c, 1.0f, 0.0f, 0, p.tick_s, &out);
         assert_int_equal(out.saturated, 1);
         assert_true(c.speed_int == 0.0f);
     }
@@ -219,7 +219,7 @@ static void test_speed_integral_freezes_while_forward_current_clips(void **state
     assert_int_equal(rc_init(&c, &p), 0);
     rc_ctl_reset(&c);
     float kp, ki, kd;
-    rc_ctl_step(&c, 1.0f, 0.0f, p.tick_s, &out);
+    rc_ctl_step(&c, 1.0f, 0.0f, 0, p.tick_s, &out);
     assert_int_equal(out.saturated, 0);
     const double e = c.v_ref; /* speed estimate 0 */
     rc_fuzzy_gains((float)(e / p.speed_err_scale), (float)(c.a_ref / p.speed_derr_scale), &kp,

@@ -46,16 +46,21 @@ static void send_manual(bench *b, int16_t x, int16_t y, uint16_t buttons) {
     send_msg(b, &m);
 }
 
-static void send_arm(bench *b, float arm, uint8_t target) {
+static void send_arm_p2(bench *b, float arm, float param2, uint8_t target) {
     mavlink_command_long_t c;
     memset(&c, 0, sizeof c);
     c.target_system = target;
     c.command = MAV_CMD_COMPONENT_ARM_DISARM;
     c.param1 = arm;
+    c.param2 = param2;
     mavlink_message_t m;
     mavlink_msg_command_long_encode_status(GCS_SYS, GCS_COMP, &b->gcs_tx, &m, &c);
     send_msg(b, &m);
 }
+
+static void send_arm(bench *b, float arm, uint8_t target) { send_arm_p2(b, arm, 0.0f, target); }
+
+#define FORCE_DISARM 21196.0f /* MAV_CMD_COMPONENT_ARM_DISARM param2: motors off at once */
 
 /* One tick, then the ground station parses what the rover sent. */
 static void bench_tick(bench *b) {
@@ -99,10 +104,38 @@ static void test_arming_is_refused_while_calibrating_then_accepted(void **state)
     bench_tick(&b);
     assert_int_equal(b.last_ack.result, MAV_RESULT_ACCEPTED);
     assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+    /* a disarm is a controlled stop: braking (here at rest) until still, then motors off */
     send_arm(&b, 0.0f, ROVER_SYS);
     bench_tick(&b);
     assert_int_equal(b.last_ack.result, MAV_RESULT_ACCEPTED);
+    assert_int_equal(b.r.out.mode, RC_MODE_FAILSAFE);
+    bench_run(&b, b.r.p.still_time_s + 0.05);
     assert_int_equal(b.r.out.mode, RC_MODE_DISARMED);
+}
+
+static void test_a_disarm_while_rolling_brakes_first_a_forced_one_cuts_the_motors(void **state) {
+    (void)state;
+    bench b;
+    bench_init(&b);
+    bench_run(&b, b.r.p.calibration_s + 0.05);
+    send_arm(&b, 1.0f, ROVER_SYS);
+    bench_tick(&b);
+    assert_int_equal(b.r.out.mode, RC_MODE_ARMED);
+    send_arm(&b, 0.0f, ROVER_SYS);
+    for (int k = 0; k < rig_ticks_for(&b.r, 2.0); ++k) { /* still rolling at ~0.9 m/s */
+        rig_roll(&b.r, 300);
+        bench_tick(&b);
+        assert_int_equal(b.r.out.mode, RC_MODE_FAILSAFE);
+    }
+    assert_true(fabsf(b.r.out.current_a[0]) > 0.0f); /* it brakes */
+    assert_int_equal(b.last_ack.result, MAV_RESULT_ACCEPTED);
+    send_arm_p2(&b, 0.0f, FORCE_DISARM, ROVER_SYS);
+    rig_roll(&b.r, 300);
+    bench_tick(&b);
+    assert_int_equal(b.r.out.mode, RC_MODE_DISARMED);
+    assert_near(b.r.out.current_a[0], 0.0, 0.0);
+    assert_near(b.r.out.current_a[1], 0.0, 0.0);
+    assert_int_equal(b.last_ack.result, MAV_RESULT_ACCEPTED);
 }
 
 static void test_commands_for_another_system_are_ignored(void **state) {
@@ -273,7 +306,7 @@ static void test_steering_mode_is_taken_only_with_the_motors_off(void **state) {
     set_param(&b, "STEER_MODE", (float)RC_STEER_YAW_RATE); /* armed: refused, reply says so */
     assert_near(b.r.ctx.p.steer_mode, RC_STEER_LATERAL, 0.0);
     assert_near(b.last_param.param_value, RC_STEER_LATERAL, 0.0);
-    send_arm(&b, 0.0f, ROVER_SYS);
+    send_arm_p2(&b, 0.0f, FORCE_DISARM, ROVER_SYS);
     set_param(&b, "STEER_MODE", (float)RC_STEER_YAW_RATE); /* disarmed: taken */
     assert_near(b.r.ctx.p.steer_mode, RC_STEER_YAW_RATE, 0.0);
     set_param(&b, "STEER_MODE", 0.5f); /* not a mode: refused */
@@ -301,7 +334,7 @@ static void test_garbage_and_split_frames_are_survived(void **state) {
     for (uint16_t k = 0; k < n; ++k) rc_link_rx(&b.link, &b.r.ctx, buf + k, 1, b.r.in.t_us);
     assert_int_equal(b.r.ctx.mode, RC_MODE_ARMED);
     /* a frame with one flipped bit is a bad frame, not a command */
-    send_arm(&b, 0.0f, ROVER_SYS);
+    send_arm_p2(&b, 0.0f, FORCE_DISARM, ROVER_SYS);
     assert_int_equal(b.r.ctx.mode, RC_MODE_DISARMED);
     send_arm(&b, 1.0f, ROVER_SYS); /* fresh edge */
     const uint32_t bad_before = b.link.frames_bad;
@@ -364,6 +397,7 @@ static void test_streams_are_staggered_not_all_due_on_one_tick(void **state) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_arming_is_refused_while_calibrating_then_accepted),
+        cmocka_unit_test(test_a_disarm_while_rolling_brakes_first_a_forced_one_cuts_the_motors),
         cmocka_unit_test(test_commands_for_another_system_are_ignored),
         cmocka_unit_test(test_manual_control_sets_the_references_by_the_dialect_mapping),
         cmocka_unit_test(test_manual_control_y_is_the_lateral_angle_under_lateral_steering),

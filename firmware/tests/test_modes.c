@@ -77,6 +77,9 @@ static void test_arming_after_calibration(void **state) {
     assert_int_equal(r.out.command_status, RC_CMD_OK);
 }
 
+static void drive_with_link(rig *r, float speed, float lateral, int32_t counts_per_tick,
+                            double seconds);
+
 /* ---- arming edges and disarm --------------------------------------------------------- */
 
 static void test_disarm_command_then_arm_edge_rearms(void **state) {
@@ -85,8 +88,8 @@ static void test_disarm_command_then_arm_edge_rearms(void **state) {
     rig_init(&r, NULL);
     rig_arm(&r);
     assert_int_equal(rig_command(&r, 0.0f, 0.0f, 0), RC_CMD_OK);
-    assert_int_equal(r.ctx.mode, RC_MODE_DISARMED);
-    rig_run(&r, 3);
+    assert_int_equal(r.ctx.mode, RC_MODE_FAILSAFE); /* a controlled stop: at rest already */
+    rig_run(&r, rig_ticks_for(&r, r.p.still_time_s) + 1);
     assert_int_equal(r.out.mode, RC_MODE_DISARMED);
     /* the disarm command was the release: the next arm = 1 is a fresh edge */
     assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_OK);
@@ -122,7 +125,7 @@ static void test_fresh_arm_edge_required_after_failsafe_disarm(void **state) {
     assert_int_equal(r.out.mode, RC_MODE_ARMED);
 }
 
-static void test_disarm_command_zeroes_currents(void **state) {
+static void test_forced_disarm_zeroes_currents_at_once(void **state) {
     (void)state;
     rig r;
     rig_init(&r, NULL);
@@ -135,13 +138,33 @@ static void test_disarm_command_zeroes_currents(void **state) {
     assert_int_equal(r.out.mode, RC_MODE_ARMED);
     assert_true(fabsf(r.out.current_a[0]) + fabsf(r.out.current_a[1]) > 0.01f);
 
-    assert_int_equal(rig_command(&r, 1.0f, 0.2f, 0), RC_CMD_OK);
+    assert_int_equal(rig_kill(&r), RC_CMD_OK);
     for (int k = 0; k < 10; ++k) {
         rig_tick(&r);
         assert_int_equal(r.out.mode, RC_MODE_DISARMED);
         assert_motors_off(&r);
         assert_int_equal(rig_command(&r, 1.0f, 0.2f, 0), RC_CMD_OK);
     }
+}
+
+static void test_disarm_while_rolling_brakes_to_still_then_disarms(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    rig_arm(&r);
+    const int32_t N = 400;
+    drive_with_link(&r, 0.5f, 0.0f, N, 2.0);
+    assert_int_equal(rig_command(&r, 0.5f, 0.0f, 0), RC_CMD_OK);
+    for (int k = 0; k < rig_ticks_for(&r, 3.0); ++k) { /* the plant here keeps rolling */
+        assert_int_equal(rig_command(&r, 0.5f, 0.0f, 0), RC_CMD_OK);
+        rig_roll(&r, N);
+        rig_tick(&r);
+        assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    }
+    assert_near(r.out.speed_ref_mps, 0.0, 1e-3); /* braking towards 0 m/s, not the 0.5 */
+    assert_true(r.out.current_a[0] < 0.0f);       /* and pushing against the roll */
+    for (int k = 0; k < rig_ticks_for(&r, r.p.still_time_s + 0.1); ++k) rig_tick(&r);
+    assert_int_equal(r.out.mode, RC_MODE_DISARMED); /* still for still_time_s: motors off */
 }
 
 /* ---- failsafe -------------------------------------------------------------------------- */
@@ -193,7 +216,7 @@ static void test_failsafe_brakes_to_zero_then_disarms_once_still(void **state) {
         rig_roll(&r, N);
         rig_tick(&r);
         assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
-        assert_true(fabsf(r.out.speed_ref_mps - v_prev) <= r.p.accel_max_mps2 * dt + 1e-6);
+        assert_true(fabsf(r.out.speed_ref_mps - v_prev) <= r.p.brake_decel_mps2 * dt + 1e-6);
         assert_true(fabsf(r.out.lateral_ref_rad - lat_prev) <= r.p.lateral_rate_max * dt + 1e-6);
         v_prev = r.out.speed_ref_mps;
         lat_prev = r.out.lateral_ref_rad;
@@ -244,7 +267,7 @@ static void test_link_recovery_in_failsafe_resumes_armed(void **state) {
     drive_with_link(&r, 0.3f, 0.0f, N, 1.0);
 }
 
-static void test_disarm_command_in_failsafe_disarms(void **state) {
+static void test_disarm_in_failsafe_keeps_braking_a_forced_one_cuts(void **state) {
     (void)state;
     rig r;
     rig_init(&r, NULL);
@@ -253,6 +276,10 @@ static void test_disarm_command_in_failsafe_disarms(void **state) {
     ticks_until_mode_leaves(&r, RC_MODE_ARMED, 400, 1000);
     assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
     assert_int_equal(rig_command(&r, 0.0f, 0.0f, 0), RC_CMD_OK);
+    rig_roll(&r, 400);
+    rig_tick(&r);
+    assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    assert_int_equal(rig_kill(&r), RC_CMD_OK);
     rig_tick(&r);
     assert_int_equal(r.out.mode, RC_MODE_DISARMED);
     assert_motors_off(&r);
@@ -587,10 +614,11 @@ int main(void) {
         cmocka_unit_test(test_arming_after_calibration),
         cmocka_unit_test(test_disarm_command_then_arm_edge_rearms),
         cmocka_unit_test(test_fresh_arm_edge_required_after_failsafe_disarm),
-        cmocka_unit_test(test_disarm_command_zeroes_currents),
+        cmocka_unit_test(test_forced_disarm_zeroes_currents_at_once),
+        cmocka_unit_test(test_disarm_while_rolling_brakes_to_still_then_disarms),
         cmocka_unit_test(test_failsafe_brakes_to_zero_then_disarms_once_still),
         cmocka_unit_test(test_link_recovery_in_failsafe_resumes_armed),
-        cmocka_unit_test(test_disarm_command_in_failsafe_disarms),
+        cmocka_unit_test(test_disarm_in_failsafe_keeps_braking_a_forced_one_cuts),
         cmocka_unit_test(test_non_finite_command_refused),
         cmocka_unit_test(test_out_of_range_command_refused),
         cmocka_unit_test(test_refused_command_does_not_refresh_link_timer),
