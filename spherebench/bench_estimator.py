@@ -100,6 +100,7 @@ class Capture:
     lateral_rad: np.ndarray
     frames: dict[str, int]
     fw_forward_rad: np.ndarray | None = None
+    calibrated_s: float = 0.0  # when the firmware finished its boot calibration, s
 
 
 class _FirmwareEcho:
@@ -149,7 +150,9 @@ def capture(scenario: Scenario, progress: Callable[[float], None] | None = None)
         np.radians(tr["lateral_deg"]),
         dict(sorted(frames.items())),
         np.radians(tr["fw_forward_deg"]) if "fw_forward_deg" in tr else None,
-    )
+        next((m["t"] for m in res.summary.get("firmware", {}).get("modes", [])
+              if m["mode"] != "calibrating"), 0.0),
+    )  # fmt: skip
 
 
 def _wrap(a: float) -> float:
@@ -310,18 +313,23 @@ def _mission_stats(ef: np.ndarray, el: np.ndarray | None = None) -> dict[str, fl
 def random_mission_run(seed: int, terrain: str | None = None) -> dict[str, Any]:
     """Fly generated mission ``seed`` (sim/mission_random.py) and score every filter and the
     firmware's own forward estimate (trace ``fw_forward_deg`` against ``forward_deg``) on it:
-    seed, terrain, steepest-slope description, per-name ``rms_deg`` / ``max_deg`` (deg)."""
+    seed, terrain, steepest-slope description, per-name ``rms_deg`` / ``max_deg`` (deg).
+    Judged from EVAL_START_S after the firmware's boot calibration ended: with no hand at
+    boot a rover on a slope rolls to its rest first (the firmware holds its joints and waits),
+    and until then no estimate, the firmware's or the ground's, has a still start."""
     from sim.mission_random import random_mission
     from sim.scenario import parse_scenario
 
     m = random_mission(seed, terrain)
     cap = capture(parse_scenario(m, src=m["name"]))
     out: dict[str, Any] = {"seed": seed, "terrain": m["terrain"]["kind"], "name": m["name"]}
+    start = cap.calibrated_s + EVAL_START_S
+    out["eval_start_s"] = start
     for name, make in FILTERS.items():
-        out[name] = _mission_stats(*errors(make(), cap))
+        out[name] = _mission_stats(*errors(make(), cap, start))
     if cap.fw_forward_rad is None:
         raise ValueError("bench estimator: the closed-loop trace has no fw_forward_deg")
-    keep = cap.t_s >= EVAL_START_S - 1e-9
+    keep = cap.t_s >= start - 1e-9
     d = cap.fw_forward_rad[keep] - cap.forward_rad[keep]
     out["firmware_onboard"] = _mission_stats((d + math.pi) % (2.0 * math.pi) - math.pi)
     out["imu_frames"] = cap.frames.get("SB_IMU_DIFFERENTIAL", 0)

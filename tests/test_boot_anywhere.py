@@ -135,6 +135,9 @@ def test_heading_holds_with_the_stick_centred_on_flat_ground_and_on_a_slope(
     assert m["heading_error_max_deg"] <= max_heading_error_deg
     assert m["cross_track_max_m"] <= max_cross_track_m
     tr = r.trace
+    # and it holds the 1 m/s it was asked for, up the slope too (the climb at 1 m/s)
+    cruise = (tr["t"] >= 14.0) & (tr["t"] <= 22.0)
+    assert abs(float(np.mean(tr["speed"][cruise])) - 1.0) < 0.03
     # it drove its 13 s at 1 m/s: about 12 m (the slew limit takes 1 s of it)
     moved = math.hypot(tr["x"][-1] - tr["x"][0], tr["y"][-1] - tr["y"][0])
     assert 10.0 < moved < 14.0

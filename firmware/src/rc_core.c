@@ -88,11 +88,11 @@ void rc_params_default(rc_params *p) {
     p->head_kp = 2.0f;
     p->head_ki = 0.5f;
     p->head_i_max_rad = 0.45f; /* = lateral_max_rad: 11 deg across needs 21 deg of lean */
-    p->yaw_rate_ki = 0.5f;
-    p->yaw_tau_s = 0.4f;
+    p->yaw_rate_ki = 0.3f;
+    p->yaw_tau_s = 1.0f; /* about the lean's slew at 0.15 rad/s: no windup on the rise */
     p->slope_lean_ff = 0.7f;
     p->yaw_min_speed_mps = 0.1f;
-    p->steer_lat_rate_max = 0.3f;
+    p->steer_lat_rate_max = 0.15f; /* 0.3 set off the wobble reversing and weaving on slopes */
     p->lat_kv = 0.25f;
 
     p->brake_decel_mps2 = 2.5f;
