@@ -30,7 +30,7 @@ ACCEL_LSB_PER_G = 8192.0  # MPU-6050 AFS_SEL = 1
 GYRO_LSB_PER_DPS = 65.5  # MPU-6050 FS_SEL = 1
 ENCODER_COUNTS_PER_TURN = 2000.0  # HEDL 5540, quadrature
 GEAR_RATIO = 81.0  # GP 42 C
-CALIBRATION_S = 1.0  # boot calibration window, s (the firmware's calibration_s default)
+CALIBRATION_S = 0.5  # still window for the offsets, s (inside the firmware's own 1 s at rest)
 
 _ACC_SCALE = G0_MPS2 / ACCEL_LSB_PER_G  # m/s^2 per LSB
 _GYRO_SCALE = math.radians(1.0) / GYRO_LSB_PER_DPS  # rad/s per LSB
@@ -103,23 +103,33 @@ class EncoderTracker:
 REST_GYRO_STD_RPS = 0.01
 """Largest per-axis standard deviation of the gyro (rad/s) over a window that counts as the
 rover at rest, for a late calibration (noise alone: about 0.002 rad/s at 25 Hz)."""
-REST_ACC_TOL = 0.1
+LEVEL_TILT_RAD = math.radians(5.0)
+"""Boot windows tilted less than this are taken as level: the MPU-6050's +-50 mg X/Y zero-g
+error alone tilts the reading by up to 2.9 deg."""
+REST_GYRO_STEP_RPS = math.radians(1.0)
+"""A sample whose gyro departs from the window's first by more than this restarts it (the
+firmware's CAL_GYR_TOL; the MPU-6050's noise is 0.04 deg/s rms at 44 Hz)."""
+REST_ACC_STEP_MPS2 = 0.3
+"""Likewise for the specific force, m/s^2 (the firmware's 30 mg CAL_ACC_TOL)."""
+REST_ACC_TOL = 0.2
 """Largest relative departure of the mean specific force's magnitude from 1 g at rest (the
-MPU-6050's +-3 % scale and +-50 mg zero errors together reach 8 %)."""
+MPU-6050's +-3 % scale and its +-80 mg Z zero error together reach 11 %; 10 % missed a
+real unit's rest)."""
 
 
 @dataclass
 class BootCalibration:
-    """Offsets of one IMU from ``window_s`` seconds of samples with the rover at rest and the
-    pendulum hanging (motors off, as the firmware's own boot calibration assumes): the mean gyro
-    reading is the zero-rate offset (rad/s) and the mean specific force minus 1 g on +z is the
-    accelerometer zero error (m/s^2; the MPU-6050's +-50 mg is 3 deg of tilt).
+    """Offsets of one IMU from ``window_s`` seconds of samples with the rover at rest: the
+    mean gyro reading is the zero-rate offset (rad/s); when the window reads level (within
+    LEVEL_TILT_RAD) the mean specific force minus 1 g on +z is the accelerometer zero error
+    (m/s^2; the MPU-6050's +-50 mg is 3 deg of tilt), and when it reads tilted (a rover booted
+    on a slope, resting held by its motors) no zero error is taken, the tilt being real.
 
-    The window is the first ``window_s`` after boot when samples from it arrive. A ground
-    station that joins a rover already running sees none: it then takes the first ``window_s``
-    of samples in which the rover is still (gyro steady within REST_GYRO_STD_RPS, specific
-    force within REST_ACC_TOL of 1 g; ``late`` is True), so it assumes a rover at rest on
-    level ground then, as the boot calibration assumes at boot."""
+    The window is the first ``window_s`` after boot in which the rover is still (gyro steady
+    within REST_GYRO_STD_RPS, specific force within REST_ACC_TOL of 1 g): a rover booted with
+    no hand on a slope rolls to its rest first, and the firmware waits for it as well. A ground
+    station that joins a rover already running takes its first still window (``late`` is True:
+    it began after the boot window)."""
 
     window_s: float = CALIBRATION_S
     late: bool = False
@@ -144,13 +154,27 @@ class BootCalibration:
             self.late = s.t_s >= self.window_s
             self._t0 = s.t_s if self.late else 0.0
         if s.t_s < self._t0 + self.window_s:
+            if self._gyro and self._moved(s):  # the window restarts at any motion, as the
+                self.late = True  # firmware's own calibration does (a sliding window)
+                self._t0, self._acc, self._gyro = s.t_s, [s.acc_mps2], [s.gyro_rps]
+                return False
             self._acc.append(s.acc_mps2)
             self._gyro.append(s.gyro_rps)
             return False
-        if self._gyro and (not self.late or self._at_rest()):
+        if self._gyro and self._at_rest():
             self.gyro_bias_rps = np.mean(self._gyro, axis=0)
             self.gyro_std_rps = np.std(self._gyro, axis=0)
-            self.acc_bias_mps2 = np.mean(self._acc, axis=0) - np.array([0.0, 0.0, G0_MPS2])
+            mean_acc = np.mean(self._acc, axis=0)
+            tilt = math.acos(max(-1.0, min(1.0, mean_acc[2] / float(np.linalg.norm(mean_acc)))))
+            if tilt < LEVEL_TILT_RAD:
+                # near level: what is left of 1 g on +z is the zero error (tilts below this
+                # are within what the MPU-6050's zero-g errors alone can fake)
+                self.acc_bias_mps2 = mean_acc - np.array([0.0, 0.0, G0_MPS2])
+            else:
+                # at rest but tilted (booted on a slope: the held rover rests with its centre
+                # of mass over the contact): the tilt is real and cannot be told from a zero
+                # error, so none is taken
+                self.acc_bias_mps2 = np.zeros(3)
             self._acc, self._gyro = [], []
             return True
         self.late = True  # moving (or nothing in the boot window): wait for a still window
@@ -164,6 +188,12 @@ class BootCalibration:
         the rover moved (no hand on a slope: it rolls and the pendulum swings), whose mean gyro
         reading holds the mean swing rate as well as the offset."""
         return self.gyro_std_rps is not None and bool(np.all(self.gyro_std_rps < REST_GYRO_STD_RPS))
+
+    def _moved(self, s: ImuSample) -> bool:
+        """Whether ``s`` departs from the window's first sample by more than rest allows."""
+        dg = np.abs(s.gyro_rps - self._gyro[0])
+        da = np.abs(s.acc_mps2 - self._acc[0])
+        return bool(np.any(dg > REST_GYRO_STEP_RPS) or np.any(da > REST_ACC_STEP_MPS2))
 
     def _at_rest(self) -> bool:
         gyro_std = np.std(self._gyro, axis=0)

@@ -16,6 +16,7 @@ from estimator.pendulum import PendulumKalman, imu_model
 from estimator.pendulum_baselines import ComplementaryBaseline, MadgwickBaseline, MahonyBaseline
 from estimator.pendulum_inputs import (
     ACCEL_LSB_PER_G,
+    CALIBRATION_S,
     G0_MPS2,
     GYRO_LSB_PER_DPS,
     BootCalibration,
@@ -265,18 +266,32 @@ def test_on_message_takes_real_mavlink_frames() -> None:
     assert kf.gyro_bias_rps[0][0] == pytest.approx(math.radians(g / GYRO_LSB_PER_DPS), rel=1e-3)
 
 
-def test_boot_calibration_tells_a_swinging_window_from_a_still_one() -> None:
+def test_boot_calibration_waits_for_a_still_window_and_keeps_a_real_tilt() -> None:
+    """A rover booted with no hand on a slope swings and rolls first: no offset is taken from
+    that; the first still window gives the gyro offset, and its tilt (30 deg, held on the
+    slope) is not mistaken for an accelerometer zero error."""
     rng = np.random.default_rng(5)
     bias = np.array([0.1, -0.2, 0.05])
-    still, swing = BootCalibration(), BootCalibration()
-    for k in range(30):
+    tilt = math.radians(30.0)
+    acc = G0_MPS2 * np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+    cal = BootCalibration()
+    for k in range(50):  # 2 s of swinging
         t = 0.04 * k
-        g_still = bias + 0.001 * rng.standard_normal(3)
-        g_swing = bias + np.array([0.0, 1.5 * math.sin(8.0 * t), 0.0])
-        acc = np.array([0.0, 0.0, G0_MPS2])
-        still.add(ImuSample(t, acc, g_still))
-        swing.add(ImuSample(t, acc, g_swing))
-    assert still.done and swing.done
-    assert still.still and not swing.still
-    assert still.gyro_bias_rps == pytest.approx(bias, abs=0.002)
-    assert swing.gyro_std_rps[1] > 0.5  # the spread the Kalman filter widens its prior by
+        cal.add(ImuSample(t, acc, bias + np.array([0.0, 1.5 * math.sin(8.0 * t), 0.0])))
+        assert not cal.done
+    t_rest = 0.04 * 50
+    k = 0
+    while not cal.done:
+        cal.add(ImuSample(t_rest + 0.04 * k, acc, bias + 0.001 * rng.standard_normal(3)))
+        k += 1
+        assert k < 2 * CALIBRATION_S / 0.04 + 2
+    assert 0.04 * k >= CALIBRATION_S  # one full still window
+    assert cal.still and cal.late
+    assert cal.gyro_bias_rps == pytest.approx(bias, abs=0.002)
+    assert cal.acc_bias_mps2 == pytest.approx(np.zeros(3))  # the tilt stays a tilt
+    # near level, what is left of 1 g is the zero error (as before)
+    level = BootCalibration()
+    err = np.array([0.3, -0.2, 0.4])
+    for k in range(int(CALIBRATION_S / 0.04) + 2):
+        level.add(ImuSample(0.04 * k, np.array([0.0, 0.0, G0_MPS2]) + err, bias))
+    assert level.done and level.acc_bias_mps2 == pytest.approx(err, abs=1e-9)
