@@ -12,8 +12,9 @@ scaled by ``[firmware] timing_scale`` (1 = the Mega, 2 = margin check, 0 = the i
   bandwidth is 0.644 / (2 pi tau) = 42.7 Hz (gyro) / 41.8 Hz (accel) at DLPF_CFG 3.
 * **Sample to setpoint**: the flight loop reads both IMUs and the counters, takes the radio's
   bytes, runs rc_tick and only then writes the ESCON compare registers (avr/main.c). The
-  setpoint computed from the sample at t applies from t + ``compute_delay_s`` (4.7 ms measured
-  on the flight image in simavr, armed ticks).
+  setpoint computed from the sample at t applies from t + ``compute_delay_s`` (5.3 ms: the
+  radio's rx, 0.07 ms, and rc_tick, 5.2 ms mean / 5.4 ms max, armed, measured by
+  ``make avr-bench`` in simavr).
 * **ESCON 50/5 set value** (hardware reference, DigIN1 PWM set value): the Mega's Timer3 PWM
   at 1953 Hz with TOP = 1023 carries the setpoint as a 10..90 % duty; the drive resolves it to
   0.1 % of duty (800 steps across -I_full..+I_full) and, measuring one PWM period at a time,
@@ -43,7 +44,7 @@ DLPF_DELAY_S: dict[int, tuple[float, float]] = {
     6: (0.0190, 0.0186),
 }
 FLIGHT_DLPF_CFG = 3  # what drv_mpu6050.c writes (tests/test_mega_timing.py checks the header)
-COMPUTE_DELAY_S = 0.0047  # flight image, sample to ESCON write, simavr
+COMPUTE_DELAY_S = 0.0053  # flight image, sample to ESCON write, simavr (make avr-bench)
 ESCON_PWM_HZ = 16e6 / 8 / 1024  # Timer3 fast PWM, TOP = ICR3 = 1023, clk/8
 ESCON_TAU_S = 1.0 / ESCON_PWM_HZ  # one set-value period
 ESCON_DUTY_RESOLUTION = 0.001  # ESCON 50/5 DigIN1: 0.1 % of duty

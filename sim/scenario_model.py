@@ -152,7 +152,7 @@ class Firmware:
     # residual, "none" = the datasheet nominals (a unit nobody calibrated).
     accel_calibration: str = "six_position"
     dlpf_cfg: int = 3
-    compute_delay_s: float = 0.0047
+    compute_delay_s: float = 0.0053
     escon_tau_s: float = 0.000512
 
 
