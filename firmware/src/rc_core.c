@@ -99,7 +99,7 @@ void rc_params_default(rc_params *p) {
     p->brake_jerk_tau_s = 0.1f;
     /* The ESCON 50/5 allows 15 A for 4 s, but only with its set-value scale at 15 A, which
      * triples the current step (12.5 -> 37.5 mA) and costs the lateral step its 3 s settling.
-     * Braking from 2.5 m/s is the same at 5 A and 15 A in the twin (still after 1.43 s either
+     * Braking from 2.5 m/s is the same at 5 A and 15 A in the twin (still after ~1.4 s either
      * way: the pendulum's swing limits it), so the default keeps the 5 A scale. */
     p->brake_current_a = 5.0f;
     p->brake_peak_s = 4.0f;
