@@ -139,6 +139,7 @@ class BootCalibration:
     gyro_bias_rps: np.ndarray | None = None
     acc_bias_mps2: np.ndarray | None = None
     gyro_std_rps: np.ndarray | None = None  # per-axis spread over the window, rad/s
+    rest_acc_mps2: np.ndarray | None = None  # a tilted still window's mean, until trimmed
 
     @property
     def done(self) -> bool:
@@ -173,8 +174,9 @@ class BootCalibration:
             else:
                 # at rest but tilted (booted on a slope: the held rover rests with its centre
                 # of mass over the contact): the tilt is real and cannot be told from a zero
-                # error, so none is taken
+                # error, so none is taken until the rover says how it is tilted (trim_to)
                 self.acc_bias_mps2 = np.zeros(3)
+                self.rest_acc_mps2 = mean_acc
             self._acc, self._gyro = [], []
             return True
         self.late = True  # moving (or nothing in the boot window): wait for a still window
@@ -199,6 +201,13 @@ class BootCalibration:
         gyro_std = np.std(self._gyro, axis=0)
         g = float(np.linalg.norm(np.mean(self._acc, axis=0)))
         return bool(np.all(gyro_std < REST_GYRO_STD_RPS)) and abs(g / G0_MPS2 - 1) < REST_ACC_TOL
+
+    def trim_to(self, expected_mps2: np.ndarray) -> None:
+        """A tilted still window's zero error, now that the specific force it should have read
+        is known (m/s^2, sensor frame): the reading's mean less that."""
+        if self.rest_acc_mps2 is not None:
+            self.acc_bias_mps2 = self.rest_acc_mps2 - np.asarray(expected_mps2, float)
+            self.rest_acc_mps2 = None
 
     def correct(self, s: ImuSample) -> ImuSample:
         """The sample with the offsets removed (call once ``done``)."""
@@ -228,6 +237,34 @@ def angles_from_box(pitch: float, roll: float, lateral_joint: float) -> tuple[fl
     cq, sq = math.cos(lateral_joint), math.sin(lateral_joint)
     s_lat = cr * sq + sr * cp * cq
     return forward, math.asin(max(-1.0, min(1.0, s_lat)))
+
+
+def box_from_angles(forward: float, lateral: float, lateral_joint: float) -> tuple[float, float]:
+    """The box's (pitch, roll), rad, that ``angles_from_box`` maps to ``forward`` and
+    ``lateral`` with the encoders' ``lateral_joint`` (rad): Newton's method on the two
+    equations, from pitch = forward, roll = lateral - lateral_joint."""
+    x = np.array([forward, lateral - lateral_joint])
+    for _ in range(20):
+        f0 = np.array(angles_from_box(x[0], x[1], lateral_joint)) - (forward, lateral)
+        if float(np.max(np.abs(f0))) < 1e-10:
+            break
+        jac = np.empty((2, 2))
+        for k in range(2):
+            dx = np.zeros(2)
+            dx[k] = 1e-6
+            jac[:, k] = (
+                np.array(angles_from_box(*(x + dx), lateral_joint)) - (forward, lateral) - f0
+            ) / 1e-6
+        x = x - np.linalg.solve(jac, f0)
+    return float(x[0]), float(x[1])
+
+
+def up_in_box(pitch: float, roll: float) -> np.ndarray:
+    """World up (unit) in the box frame for the box's ``pitch`` and ``roll`` (rad): the
+    inverse of ``box_from_up``."""
+    return np.array(
+        [math.cos(roll) * math.sin(pitch), math.sin(roll), math.cos(roll) * math.cos(pitch)]
+    )
 
 
 def box_from_up(up: np.ndarray) -> tuple[float, float]:
@@ -274,6 +311,7 @@ class FilterBase:
         self.encoders = EncoderTracker()
         self.lateral_joint_rad = 0.0
         self.t_encoders_s: float | None = None
+        self._rover_calibrated = False
 
     @property
     def calibrated(self) -> bool:
@@ -310,6 +348,24 @@ class FilterBase:
             self.on_imu_pendulum(s.t_s, s.acc_mps2, s.gyro_rps)
         elif kind == "SB_ENCODERS":
             self.on_encoders(sample_time_s(msg.time_boot_ms), msg.motor1, msg.motor2)
+        elif kind == "SB_PENDULUM":
+            # the core reports exactly 0, 0 until its calibration is done (its estimator has
+            # not started); the first other estimate is taken on the rest it calibrated on
+            if not self._rover_calibrated and (msg.forward != 0.0 or msg.lateral != 0.0):
+                self._rover_calibrated = True
+                self.trim_from_rover(msg.forward, msg.lateral, msg.lateral_joint)
+
+    def trim_from_rover(self, forward: float, lateral: float, lateral_joint: float) -> None:
+        """A boot on a slope leaves both IMUs' zero errors unknown (their still window was
+        tilted); the rover's own estimate, from its stored accelerometer calibration, says how
+        it rests (rad, SB_PENDULUM), and so what each IMU should have read. Used once, on the
+        rover's first estimate after its calibration (it calibrates on the same rest, and
+        the estimate is 0.1 s old at most)."""
+        if self.cal_differential.rest_acc_mps2 is None and self.cal_pendulum.rest_acc_mps2 is None:
+            return
+        box = G0_MPS2 * up_in_box(*box_from_angles(forward, lateral, lateral_joint))
+        self.cal_differential.trim_to(box)
+        self.cal_pendulum.trim_to(rot_x(lateral_joint).T @ box)
 
     def _pendulum(self, s: ImuSample) -> None:
         """A calibrated pendulum-IMU sample (default: unused)."""

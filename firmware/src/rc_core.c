@@ -58,7 +58,8 @@ void rc_params_default(rc_params *p) {
 
     p->lat_kw1 = 14.0f;
     p->lat_ki = 2.0f;
-    p->lat_kw2 = 0.8f; /* Omega_sphere: damps the roll-yaw wobble in turns */
+    p->lat_kw2 = 1.2f; /* Omega_sphere: damps the roll-yaw wobble in turns (0.8 let it grow
+                          reversing or weaving on slopes with the Mega's 5.3 ms in the loop) */
     p->lat_kw3 = 0.0f;
     p->lat_kr = 10.0f; /* 15 chattered at 5 Hz with the Mega's 10 ms of delay in the loop */
     p->lat_kri = 0.0f;
