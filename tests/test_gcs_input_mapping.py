@@ -19,7 +19,9 @@ from groundstation.input_mapping import (
 
 deadbands = st.floats(0.0, 0.5)
 expos = st.floats(0.0, 1.0)
-raws = st.floats(-1.0, 1.0)
+# what SDL delivers: an int16 axis over 32767 (the smallest deflection is 3e-5; a subnormal
+# float such as 2e-311 cannot come from a joystick, and its cube underflows to 0)
+raws = st.integers(-32768, 32767).map(lambda k: max(-1.0, k / 32767.0))
 
 
 def _table() -> dict:
