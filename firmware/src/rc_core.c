@@ -177,11 +177,11 @@ int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us) {
     ctx->have_command = 1;
     if (!cmd->arm) {
         ctx->arm_latch = 0;
-        if (ctx->mode == RC_MODE_ARMED && !cmd->kill) {
+        if (cmd->kill && (ctx->mode == RC_MODE_ARMED || ctx->mode == RC_MODE_FAILSAFE)) {
+            ctx->mode = RC_MODE_DISARMED; /* motors off at once */
+        } else if (ctx->mode == RC_MODE_ARMED) {
             ctx->mode = RC_MODE_FAILSAFE; /* a controlled stop: brake, then disarm once still */
             ctx->still_s = 0.0f;
-        } else if (ctx->mode != RC_MODE_CALIBRATING && (ctx->mode != RC_MODE_FAILSAFE || cmd->kill)) {
-            ctx->mode = RC_MODE_DISARMED;
         }
     } else if (ctx->mode == RC_MODE_FAILSAFE) {
         ctx->mode = RC_MODE_ARMED; /* link back before the rover stopped: resume */
