@@ -127,6 +127,9 @@ def load_library(path: Path = LIB_PATH) -> ctypes.CDLL:
             )
     lib.rc_params_default.argtypes = [ctypes.c_void_p]
     lib.rc_params_default.restype = None
+    for scale in (lib.rc_steer_full_scale, lib.rc_escon_full_scale):
+        scale.argtypes = [ctypes.c_void_p]
+        scale.restype = ctypes.c_float
     lib.rc_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     lib.rc_init.restype = ctypes.c_int
     lib.rc_link_sizeof.restype = ctypes.c_uint32
@@ -178,12 +181,21 @@ def params_of(p: RcParams) -> dict[str, float]:
     return {name: float(getattr(p, name)) for name in PARAM_NAMES}
 
 
+def _struct(params: dict[str, float]) -> RcParams:
+    return RcParams(**{name: params[name] for name in PARAM_NAMES})
+
+
 def steer_full_scale(params: dict[str, float]) -> float:
-    """What MANUAL_CONTROL y = +-1000 means under ``params``' steer_mode: the yaw-rate limit
-    (rad/s) or the lateral angle limit (rad)."""
-    if STEER_MODES[round(params["steer_mode"])] == "lateral":
-        return params["lateral_max_rad"]
-    return params["yaw_rate_max_rad_s"]
+    """What MANUAL_CONTROL y = +-1000 means under ``params`` (a full table by name): the
+    yaw-rate limit (rad/s) or the lateral angle limit (rad), as the core reads its
+    steer_mode (rc_steer_full_scale)."""
+    return float(load_library().rc_steer_full_scale(ctypes.byref(_struct(params))))
+
+
+def escon_full_scale(params: dict[str, float]) -> float:
+    """The ESCON set-value full scale ``params`` asks for, A (rc_escon_full_scale: the larger
+    of the continuous and the braking current limit)."""
+    return float(load_library().rc_escon_full_scale(ctypes.byref(_struct(params))))
 
 
 LINK_COUNTERS = (

@@ -36,6 +36,7 @@ from sim.firmware import (
     OUTPUT_FLOATS,
     STEER_MODES,
     FirmwareCore,
+    escon_full_scale,
     params_of,
     steer_full_scale,
 )
@@ -233,10 +234,7 @@ class ClosedLoopPilot:
             dlpf_cfg=fw.dlpf_cfg,
             compute_delay_s=fw.compute_delay_s,
             escon_tau_s=fw.escon_tau_s,
-            # the ESCON's set-value scale (rc_escon_full_scale): its braking peak if larger
-            full_scale_a=max(
-                float(self.core.params.current_limit_a), float(self.core.params.brake_current_a)
-            ),
+            full_scale_a=escon_full_scale(params_of(self.core.params)),
         )
         self._lpf = None if self.timing.ideal else ImuLowPass(self.timing, twin.tick_s)
         self._path = None if self.timing.ideal else SetpointPath(self.timing)

@@ -289,6 +289,10 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out);
  * check its struct layouts against the library it opened. */
 uint32_t rc_sizeof(int which);
 
+/* Full scale of rc_command.steer (MANUAL_CONTROL y = +-1000) under p's steer_mode: the
+ * yaw-rate limit, rad/s, or the lateral angle limit, rad. */
+float rc_steer_full_scale(const rc_params *p);
+
 /* The ESCON set-value full scale p asks for, A: the larger of the continuous and the braking
  * limit (the drive's analog/PWM scaling is set to it in ESCON Studio). */
 float rc_escon_full_scale(const rc_params *p);

@@ -34,9 +34,6 @@ int rc_params_valid(const rc_params *p);
  * timer. */
 int rc_command_set(rc_ctx *ctx, const rc_command *cmd, uint32_t now_us);
 
-/* Full scale of rc_command.steer under p's steer_mode: rad/s (yaw rate) or rad (lateral). */
-float rc_steer_full_scale(const rc_params *p);
-
 static inline int rc_steer_is_lateral(const rc_params *p) { return p->steer_mode >= 0.5f; }
 
 /* Estimator (rc_estimator.c). rc_est_calibrate returns 1 on the tick calibration completes. */
