@@ -233,20 +233,17 @@ class PendulumKalman(FilterBase):
 
     def _start(self, s: ImuSample, pendulum: bool) -> None:
         """First sample after the boot calibration: the box's tilt from this sample's specific
-        force (the pendulum IMU's turned into the box by the encoders' lateral joint angle), and
-        gyro-bias uncertainties as wide as each axis's spread over the calibration window (a
-        rover that moved while calibrating leaves its mean swing rate in the offset)."""
+        force (the pendulum IMU's turned into the box by the encoders' lateral joint angle).
+        Both calibrations came from a still window (BootCalibration waits for one), so the
+        tilt and the gyro biases start with their at-rest uncertainties."""
         ekf = self.ekf
         up = rot_x(self.lateral_joint_rad) @ s.acc_mps2 if pendulum else s.acc_mps2
         pitch, roll = box_from_up(up)
         ekf.x[TH, 0], ekf.x[PH, 0] = pitch, roll
-        still = self.cal_differential.still and self.cal_pendulum.still
-        ekf.P[TH, TH] = ekf.P[PH, PH] = (0.02 if still else 0.1) ** 2
-        for b, cal in ((BD, self.cal_differential), (BP, self.cal_pendulum)):
-            spread = cal.gyro_std_rps if cal.gyro_std_rps is not None else np.zeros(3)
+        ekf.P[TH, TH] = ekf.P[PH, PH] = 0.02**2
+        for b in (BD, BP):
             for k in range(3):
-                sig = self.params.bias_sigma_rps if cal.still else max(0.05, 0.2 * spread[k])
-                ekf.P[b + k, b + k] = float(sig) ** 2
+                ekf.P[b + k, b + k] = self.params.bias_sigma_rps**2
 
     def _imu(self, s: ImuSample, pendulum: bool) -> None:
         if self.t_s is None:

@@ -186,9 +186,8 @@ class BootCalibration:
     @property
     def still(self) -> bool:
         """True when the window's samples show the rover at rest (every gyro axis steady within
-        REST_GYRO_STD_RPS): the offsets are then trustworthy. False for a boot window in which
-        the rover moved (no hand on a slope: it rolls and the pendulum swings), whose mean gyro
-        reading holds the mean swing rate as well as the offset."""
+        REST_GYRO_STD_RPS): the offsets are then trustworthy. A window only completes at rest,
+        so this holds whenever ``done`` does."""
         return self.gyro_std_rps is not None and bool(np.all(self.gyro_std_rps < REST_GYRO_STD_RPS))
 
     def _moved(self, s: ImuSample) -> bool:
