@@ -379,7 +379,10 @@ class GcsSession:
         mode = _MODE_NAMES.get(int(msg.custom_mode), f"mode {msg.custom_mode}")
         armed = bool(msg.base_mode & dialect.MAV_MODE_FLAG_SAFETY_ARMED)
         if mode != self.rover_mode:
-            if mode == "failsafe":
+            if mode == "failsafe" and not self._armed_intent:
+                # the firmware's controlled stop after our disarm or e-stop shares the mode
+                self._event(now_s, "info", "rover braking to a stop as asked; off once still")
+            elif mode == "failsafe":
                 self._event(
                     now_s, "error", "rover FAILSAFE: no fresh command in time; it stops itself"
                 )
