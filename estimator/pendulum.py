@@ -6,7 +6,7 @@ no Zenoh, no wall clock. It takes the telemetry the ground station receives (SB_
 SB_IMU_DIFFERENTIAL, SB_ENCODERS at 25 Hz each, through :class:`FilterBase`), runs its own boot
 calibration (estimator.pendulum_inputs), and predicts through lost frames.
 
-Model (an extended Kalman filter, ``filterpy.kalman.ExtendedKalmanFilter``; 17 states)::
+Model (an extended Kalman filter, ``filterpy.kalman.ExtendedKalmanFilter``; 20 states)::
 
     pitch, pitch', pitch''   forward swing of the differential box about the shaft (rad, /s, /s^2)
     roll, roll'              lean of the main shaft about the heading (rad, rad/s)
@@ -14,10 +14,15 @@ Model (an extended Kalman filter, ``filterpy.kalman.ExtendedKalmanFilter``; 17 s
     beta, beta', beta''      shell rotation about the shaft, beta = q_fwd - pitch (rad, /s, /s^2)
     b_box[3], b_pend[3]      residual gyro biases after the boot calibration (rad/s)
     q_lat, q_lat'            lateral joint angle of the differential (rad, rad/s)
+    a_pend[3]                the pendulum accelerometer's residual zero error (m/s^2)
 
 Process: constant acceleration for pitch and beta, constant rate for roll and q_lat, random
-walk for yaw rate and biases (``filterpy.common.Q_continuous_white_noise`` spectral densities,
-exact for any gap, so a lost frame only means a longer prediction).
+walk for yaw rate, gyro biases and the pendulum accelerometer's zero error (which also takes
+up its +-3 % sensitivity error slowly as the pendulum turns against the box; the box
+accelerometer flies with the rover's stored six-position calibration when the ground station
+has read it, estimator.pendulum_inputs.AccelCalibration); ``filterpy.common.
+Q_continuous_white_noise`` spectral densities, exact for any gap, so a lost frame only means a
+longer prediction.
 
 Measurements:
 
@@ -26,7 +31,7 @@ Measurements:
 * box gyro: ``w_box + b_box`` with ``w_box = (c_p roll' + s_p c_r yaw', s_r yaw' - pitch',
   -s_p roll' + c_p c_r yaw')`` (the box is ``Rx(roll) Ry(-pitch)`` in the heading frame);
 * pendulum gyro: ``Rx(q_lat)^T (w_box + q_lat' e_x) + b_pend``;
-* both accelerometers, the specific force at the sensor::
+* both accelerometers, the specific force at the sensor (plus ``a_pend`` for the pendulum's)::
 
       f = R^T (a_c + g e_z) + alpha x r + w x (w x r)
 
@@ -59,6 +64,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from estimator.pendulum_inputs import (
     G0_MPS2,
+    AccelCalibration,
     FilterBase,
     ImuSample,
     PendulumEstimate,
@@ -72,8 +78,8 @@ R_BOX_IMU_M = (0.03, 0.0, 0.02)  # box IMU from the shell centre, box frame (rov
 R_PEND_IMU_M = (0.0, 0.02, -0.12)  # pendulum IMU from the shell centre, pendulum frame
 
 (TH, THD, THDD, PH, PHD, PSD, BE, BED, BEDD) = range(9)
-BD, BP, QL, QLD = 9, 12, 15, 16
-N_STATES = 17
+BD, BP, QL, QLD, AP = 9, 12, 15, 16, 17
+N_STATES = 20
 _JAC_EPS = 1e-6
 RESET_AFTER = 50  # accelerometer samples in a row beyond the gate before a restart (1 s)
 
@@ -95,6 +101,7 @@ class KalmanParams:
     q_lat_acc: float = 50.0
     q_yaw_acc: float = 5.0
     q_bias: float = 1e-8
+    q_pend_acc_bias: float = 2.5e-4
     gyro_sigma_rps: float = 0.01
     acc_box_sigma_mps2: float = 1.0
     acc_pend_sigma_mps2: float = 0.7
@@ -102,6 +109,7 @@ class KalmanParams:
     gate_sigma: float = 6.0
     bias_sigma_rps: float = 0.005
     acc_adapt: float = 1.0
+    pend_acc_bias_sigma_mps2: float = 0.3
 
 
 def _transition(dt: float) -> np.ndarray:
@@ -128,6 +136,8 @@ def _process_noise(dt: float, p: KalmanParams) -> np.ndarray:
     q[PSD, PSD] = p.q_yaw_acc * dt
     for i in range(BD, BD + 6):
         q[i, i] = p.q_bias * dt
+    for i in range(AP, AP + 3):
+        q[i, i] = p.q_pend_acc_bias * dt
     q.setflags(write=False)
     return q
 
@@ -170,6 +180,7 @@ def imu_model(x: np.ndarray, pendulum: bool) -> np.ndarray:
         w = (w[0], cq * w[1] + sq * w[2], -sq * w[1] + cq * w[2])
         f = (f[0], cq * f[1] + sq * f[2], -sq * f[1] + cq * f[2])
         b = BP
+        f = (f[0] + x[AP], f[1] + x[AP + 1], f[2] + x[AP + 2])
     else:
         b = BD
     return np.array([w[0] + x[b], w[1] + x[b + 1], w[2] + x[b + 2], f[0], f[1], f[2]])
@@ -189,8 +200,13 @@ class PendulumKalman(FilterBase):
     ``late_s``: a sample up to that much older than the filter is applied at the filter's time,
     an older one is dropped (counted in ``dropped``)."""
 
-    def __init__(self, params: KalmanParams | None = None, late_s: float = 0.05) -> None:
-        super().__init__()
+    def __init__(
+        self,
+        params: KalmanParams | None = None,
+        late_s: float = 0.05,
+        box_accel: AccelCalibration | None = None,
+    ) -> None:
+        super().__init__(box_accel)
         self.params = params or KalmanParams()
         self.late_s = late_s
         self.dropped = 0
@@ -203,6 +219,7 @@ class PendulumKalman(FilterBase):
             [0.02**2, 0.05**2, 1.0, 0.02**2, 0.05**2, 0.05**2, 1.0, 0.2**2, 1.0]
             + [self.params.bias_sigma_rps**2] * 6
             + [0.01**2, 0.05**2]
+            + [self.params.pend_acc_bias_sigma_mps2**2] * 3
         )
         ekf.P = self._p0.copy()
         self.resets = 0
@@ -282,20 +299,35 @@ class PendulumKalman(FilterBase):
         """Lost lock (RESET_AFTER accelerometer samples in a row far outside their expected
         spread, e.g. through a tumble, or a numerical failure): restart the attitude from this
         sample's specific force with the start-up uncertainties, keep the gyro biases."""
-        ekf, keep = self.ekf, slice(BD, BD + 6)
-        bias = ekf.x[keep, 0].copy() if np.all(np.isfinite(ekf.x[keep])) else np.zeros(6)
-        p_bias = ekf.P[keep, keep].copy()
+        ekf, keep = self.ekf, np.r_[BD : BD + 6, AP : AP + 3]
+        bias = ekf.x[keep, 0].copy() if np.all(np.isfinite(ekf.x[keep])) else np.zeros(9)
+        p_bias = ekf.P[np.ix_(keep, keep)].copy()
         ekf.x = np.zeros((N_STATES, 1))
         ekf.x[keep, 0] = bias
         ekf.x[QL, 0] = self.lateral_joint_rad
         ekf.P = self._p0.copy()
         if np.all(np.isfinite(p_bias)):
-            ekf.P[keep, keep] = p_bias
+            ekf.P[np.ix_(keep, keep)] = p_bias
         up = rot_x(self.lateral_joint_rad) @ s.acc_mps2 if pendulum else s.acc_mps2
         ekf.x[TH, 0], ekf.x[PH, 0] = box_from_up(up)
         ekf.P[TH, TH] = ekf.P[PH, PH] = 0.2**2
         self._bad = 0
         self.resets += 1
+
+    def _recalibrated(self) -> None:
+        """The stored calibration arrived after the start: what the filter learnt of the tilt
+        and the pendulum accelerometer's zero error came from the uncalibrated readings, so
+        both go back to their start-up uncertainty (the calibrated readings then set them)."""
+        if self.t_s is None:
+            return
+        ekf, p = self.ekf, self.params
+        ekf.x[AP : AP + 3, 0] = 0.0
+        for i in (TH, PH):
+            ekf.P[i, :] = ekf.P[:, i] = 0.0
+            ekf.P[i, i] = 0.05**2
+        for i in range(AP, AP + 3):
+            ekf.P[i, :] = ekf.P[:, i] = 0.0
+            ekf.P[i, i] = p.pend_acc_bias_sigma_mps2**2
 
     def _pendulum(self, s: ImuSample) -> None:
         self._imu(s, pendulum=True)

@@ -117,6 +117,48 @@ MPU-6050's +-3 % scale and its +-80 mg Z zero error together reach 11 %; 10 % mi
 real unit's rest)."""
 
 
+ACCEL_CALIBRATION_PARAMS = (
+    *("ACC_OFF_X", "ACC_OFF_Y", "ACC_OFF_Z"),
+    *("ACC_SCL_X", "ACC_SCL_Y", "ACC_SCL_Z"),
+)
+"""The firmware parameters of the box accelerometer's stored six-position calibration (offsets
+m/s^2, sensitivities as fractions of 1), as PARAM_VALUE names them."""
+
+
+@dataclass(frozen=True)
+class AccelCalibration:
+    """A box accelerometer's stored six-position calibration (the one the firmware flies
+    with, parameters ACCEL_CALIBRATION_PARAMS): zero-g offsets (m/s^2) and sensitivities
+    (fraction of 1), sensor frame. ``apply`` maps a reading to specific force as the firmware
+    does (firmware/src/rc_estimator.c): ``(raw - offset) / scale``."""
+
+    offset_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        vals = (*self.offset_mps2, *self.scale)
+        if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"accelerometer calibration: six finite values needed, got {vals}")
+        if not all(0.5 < v < 1.5 for v in self.scale):
+            raise ValueError(
+                f"accelerometer calibration: sensitivities {self.scale} are not near 1 "
+                "(ACC_SCL_* is a fraction of 1; the MPU-6050's tolerance is +-3 %)"
+            )
+
+    @classmethod
+    def from_params(cls, params: dict[str, float]) -> AccelCalibration | None:
+        """The calibration from firmware parameters by MAVLink name (ACCEL_CALIBRATION_PARAMS),
+        None while any of the six is missing."""
+        if not all(k in params for k in ACCEL_CALIBRATION_PARAMS):
+            return None
+        v = [float(params[k]) for k in ACCEL_CALIBRATION_PARAMS]
+        return cls((v[0], v[1], v[2]), (v[3], v[4], v[5]))
+
+    def apply(self, acc_mps2: np.ndarray) -> np.ndarray:
+        """Specific force (m/s^2) from a raw reading (m/s^2), both sensor frame."""
+        return (np.asarray(acc_mps2, float) - self.offset_mps2) / np.asarray(self.scale)
+
+
 @dataclass
 class BootCalibration:
     """Offsets of one IMU from ``window_s`` seconds of samples with the rover at rest: the
@@ -140,6 +182,8 @@ class BootCalibration:
     acc_bias_mps2: np.ndarray | None = None
     gyro_std_rps: np.ndarray | None = None  # per-axis spread over the window, rad/s
     rest_acc_mps2: np.ndarray | None = None  # a tilted still window's mean, until trimmed
+    mean_acc_mps2: np.ndarray | None = None  # the still window's mean specific force, m/s^2
+    window_span_s: tuple[float, float] | None = None  # the still window's (start, end), s
 
     @property
     def done(self) -> bool:
@@ -166,6 +210,8 @@ class BootCalibration:
             self.gyro_bias_rps = np.mean(self._gyro, axis=0)
             self.gyro_std_rps = np.std(self._gyro, axis=0)
             mean_acc = np.mean(self._acc, axis=0)
+            self.mean_acc_mps2 = mean_acc
+            self.window_span_s = (self._t0, s.t_s)
             tilt = math.acos(max(-1.0, min(1.0, mean_acc[2] / float(np.linalg.norm(mean_acc)))))
             if tilt < LEVEL_TILT_RAD:
                 # near level: what is left of 1 g on +z is the zero error (tilts below this
@@ -302,15 +348,57 @@ class PendulumFilter(Protocol):
 class FilterBase:
     """The shared front end: boot calibration of both IMUs, encoder unwrapping, message
     dispatch. Subclasses implement ``_pendulum``, ``_differential`` and ``_encoders`` on
-    calibrated samples, and ``estimate``."""
+    calibrated samples, and ``estimate``.
 
-    def __init__(self) -> None:
+    ``box_accel``: the box accelerometer's stored calibration (the firmware's, AccelCalibration)
+    when the ground station knows it; it is also taken from PARAM_VALUE messages naming
+    ACCEL_CALIBRATION_PARAMS (the ground station asks the rover for them), at any time. With
+    it the box's tilt at rest is trusted whatever the ground's slope, and the pendulum IMU's
+    zero error is taken against the box at the shared still window. Without it the boot
+    window's level test and the rover's first estimate (``trim_from_rover``) stand in."""
+
+    def __init__(self, box_accel: AccelCalibration | None = None) -> None:
         self.cal_pendulum = BootCalibration()
         self.cal_differential = BootCalibration()
         self.encoders = EncoderTracker()
         self.lateral_joint_rad = 0.0
         self.t_encoders_s: float | None = None
         self._rover_calibrated = False
+        self.box_accel: AccelCalibration | None = None
+        self._params: dict[str, float] = {}
+        self._lateral_at_rest: float | None = None
+        if box_accel is not None:
+            self.set_box_accel(box_accel)
+
+    def set_box_accel(self, cal: AccelCalibration) -> None:
+        """Use the box accelerometer's stored calibration from now on (see the class
+        docstring); a boot calibration already done is redone on its stored window mean."""
+        self.box_accel = cal
+        self._trim_from_box()
+        if self.calibrated:
+            self._recalibrated()
+
+    def _recalibrated(self) -> None:
+        """The accelerometer zero errors changed while the filter runs (default: nothing)."""
+
+    def _trim_from_box(self) -> None:
+        """With the box calibrated: no zero error of its own beyond the stored one, and the
+        pendulum IMU's zero error from the box's reading at their shared still window (the
+        same specific force, turned by the lateral joint angle). Windows that do not overlap
+        (the rover moved between them) leave the pendulum's as it is."""
+        box, pend = self.cal_differential, self.cal_pendulum
+        if self.box_accel is None or not box.done or box.mean_acc_mps2 is None:
+            return
+        box.acc_bias_mps2 = np.zeros(3)
+        box.rest_acc_mps2 = None
+        if not pend.done or pend.mean_acc_mps2 is None or self._lateral_at_rest is None:
+            return
+        (b0, b1), (p0, p1) = box.window_span_s, pend.window_span_s  # type: ignore[misc]
+        if min(b1, p1) - max(b0, p0) <= 0.0:
+            return
+        f_box = self.box_accel.apply(box.mean_acc_mps2)
+        pend.acc_bias_mps2 = pend.mean_acc_mps2 - rot_x(self._lateral_at_rest).T @ f_box
+        pend.rest_acc_mps2 = None
 
     @property
     def calibrated(self) -> bool:
@@ -320,14 +408,29 @@ class FilterBase:
     def on_imu_pendulum(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
         """One pendulum-IMU sample: specific force (m/s^2), angular rate (rad/s)."""
         s = ImuSample(t_s, np.asarray(acc_mps2, float), np.asarray(gyro_rps, float))
+        was = self.calibrated
         if self.cal_pendulum.add(s) and self.calibrated:
+            if not was:
+                self._on_calibrated()
             self._pendulum(self.cal_pendulum.correct(s))
 
     def on_imu_differential(self, t_s: float, acc_mps2: np.ndarray, gyro_rps: np.ndarray) -> None:
         """One differential-box IMU sample: specific force (m/s^2), angular rate (rad/s)."""
         s = ImuSample(t_s, np.asarray(acc_mps2, float), np.asarray(gyro_rps, float))
+        was = self.calibrated
         if self.cal_differential.add(s) and self.calibrated:
-            self._differential(self.cal_differential.correct(s))
+            if not was:
+                self._on_calibrated()
+            c = self.cal_differential.correct(s)
+            if self.box_accel is not None:  # the stored calibration replaces the boot's zero
+                c = ImuSample(c.t_s, self.box_accel.apply(s.acc_mps2), c.gyro_rps)
+            self._differential(c)
+
+    def _on_calibrated(self) -> None:
+        """Both boot windows are done: note the lateral joint angle they rested at and take
+        the zero errors against the calibrated box when it is known."""
+        self._lateral_at_rest = self.lateral_joint_rad
+        self._trim_from_box()
 
     def on_encoders(self, t_s: float, counts1: int, counts2: int) -> None:
         """One sample of both motor counters (raw int32 counts)."""
@@ -347,6 +450,13 @@ class FilterBase:
             self.on_imu_pendulum(s.t_s, s.acc_mps2, s.gyro_rps)
         elif kind == "SB_ENCODERS":
             self.on_encoders(sample_time_s(msg.time_boot_ms), msg.motor1, msg.motor2)
+        elif kind == "PARAM_VALUE":
+            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+            if name in ACCEL_CALIBRATION_PARAMS and self.box_accel is None:
+                self._params[name] = float(msg.param_value)
+                cal = AccelCalibration.from_params(self._params)
+                if cal is not None:
+                    self.set_box_accel(cal)
         elif kind == "SB_PENDULUM":
             # the core reports exactly 0, 0 until its calibration is done (its estimator has
             # not started); the first other estimate is taken on the rest it calibrated on
@@ -360,6 +470,8 @@ class FilterBase:
         it rests (rad, SB_PENDULUM), and so what each IMU should have read. Used once, on the
         rover's first estimate after its calibration (it calibrates on the same rest, and
         the estimate is 0.1 s old at most)."""
+        if self.box_accel is not None:
+            return  # the calibrated box is the better reference (_trim_from_box)
         if self.cal_differential.rest_acc_mps2 is None and self.cal_pendulum.rest_acc_mps2 is None:
             return
         box = G0_MPS2 * up_in_box(*box_from_angles(forward, lateral, lateral_joint))

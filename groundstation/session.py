@@ -25,6 +25,11 @@ What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
   firmware/src/rc_link.c clears the arm latch). One command is in flight at a time and a
   COMMAND_ACK (which does not say which request it answers) is credited to it.
 
+Once the link is up it reads the rover's stored accelerometer calibration (PARAM_REQUEST_READ
+of ACC_OFF_* / ACC_SCL_*, groundstation.param_reader: re-asked every second, 10 tries); the
+PARAM_VALUE answers reach the pendulum filter with every other message, and ``rover_params``
+keeps them.
+
 Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
 
 - ``lost``: no rover HEARTBEAT for more than 3.5 s (QGroundControl's comm-lost time), or none
@@ -52,7 +57,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from estimator.pendulum_inputs import ACCEL_CALIBRATION_PARAMS
 from groundstation.operator_input import OperatorInput
+from groundstation.param_reader import ParamReader
 from protocol.codec import (
     GCS_COMPONENT_ID,
     GCS_SYSTEM_ID,
@@ -216,6 +223,7 @@ class GcsSession:
         """MANUAL_CONTROL frames sent so far."""
         self.commands_sent = 0
         """COMMAND_LONG frames sent so far (retries included)."""
+        self._params = ParamReader(ACCEL_CALIBRATION_PARAMS)
 
     # --- uplink ---------------------------------------------------------------------------
 
@@ -240,11 +248,34 @@ class GcsSession:
             )
         self._edges(now_s, inp)
         self._retry(now_s, out)
+        if self._ever_connected:
+            self._request_params(now_s, out)
         if self._armed_intent or self.rover_armed:
             self._manual(now_s, inp, out)
         else:
             self._manual_t0 = None
         return bytes(out)
+
+    def _request_params(self, now_s: float, out: bytearray) -> None:
+        was = self._params.gave_up
+        for name in self._params.due(now_s):
+            out += self.codec.encode(
+                dialect.MAVLink_param_request_read_message(
+                    self.target_system, self.target_component, name.encode(), -1
+                )
+            )
+        if self._params.gave_up and not was:
+            self._event(
+                now_s,
+                "warning",
+                f"rover did not send {', '.join(self._params.missing)}: the "
+                "pendulum filter calibrates the accelerometers from their boot window instead",
+            )
+
+    @property
+    def rover_params(self) -> dict[str, float]:
+        """The rover parameters read so far (its accelerometer calibration), by MAVLink name."""
+        return dict(self._params.values)
 
     def _edges(self, now_s: float, inp: OperatorInput) -> None:
         if inp.kill:
@@ -359,6 +390,10 @@ class GcsSession:
             self._on_heartbeat(msg, now_s)
         elif kind == "COMMAND_ACK":
             self._on_ack(msg, now_s)
+        elif kind == "PARAM_VALUE" and self._params.on_param_value(
+            str(msg.param_id), float(msg.param_value)
+        ):
+            self._event(now_s, "info", "rover's accelerometer calibration read (ACC_OFF/SCL)")
         self._update_link(now_s)
 
     def _count_sequence(self, msg: Message, now_s: float) -> None:
@@ -381,7 +416,12 @@ class GcsSession:
         if mode != self.rover_mode:
             if mode == "failsafe" and not self._armed_intent:
                 # the firmware's controlled stop after our disarm or e-stop shares the mode
-                self._event(now_s, "info", "rover braking to a stop as asked; off once still")
+                self._event(
+                    now_s,
+                    "info",
+                    "rover braking to a stop as asked; off once still on level "
+                    "ground (on a slope it holds until re-armed or killed)",
+                )
             elif mode == "failsafe":
                 self._event(
                     now_s, "error", "rover FAILSAFE: no fresh command in time; it stops itself"

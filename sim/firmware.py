@@ -17,7 +17,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 LIB_PATH = REPO / "firmware" / "build" / "host" / "librover_core.so"
-ABI_VERSION = 3  # RC_ABI_VERSION of the header these structs mirror
+ABI_VERSION = 4  # RC_ABI_VERSION of the header these structs mirror
 
 MODES = ("calibrating", "disarmed", "armed", "failsafe")
 CALIB_STATES = ("done", "collecting", "gyro moved", "accel moved", "joint moved")
@@ -89,6 +89,7 @@ PARAM_NAMES = (
     "head_kp", "head_ki", "head_i_max_rad", "yaw_rate_ki", "yaw_tau_s", "slope_lean_ff",
     "yaw_min_speed_mps", "steer_lat_rate_max",
     "brake_decel_mps2", "brake_jerk_tau_s", "brake_current_a", "brake_peak_s", "lat_kv",
+    "rest_lean_max_rad",
 )  # fmt: skip
 
 

@@ -21,6 +21,7 @@ HOLD_SERVO_KP = 8000.0  # N m / rad, ideal validation servo stiffness
 HOLD_SERVO_KV = 300.0  # N m s / rad, its (implicitly integrated) damping
 HOLD_SERVO_KI = 80000.0  # N m / (rad s), its integral gain
 GRID_WAVENUMBER = 6.0 * math.pi / 10.0  # rad/m: the thesis's +-6 pi meshgrid over +-10 m
+GRID_SURROUND_BELOW_M = 0.002  # the level floor around the grid, below its lowest trough, m
 # Time constant and damping ratio of the shell contact's friction rows (sliding, torsional,
 # rolling). With the normal's stiff 4 ms, a saturated rolling-friction row (the shell rolls,
 # so it always slides in the rolling dimension) makes the normal force chatter from step to
@@ -227,6 +228,7 @@ def build_scene(
         amp = max(terrain.amplitude, 1e-6)
         hf.size = [half, half, 2.0 * amp, 0.1]
         floor.pos = [0.0, 0.0, -amp]
+        spec.geom("surround").pos = [0.0, 0.0, -amp - GRID_SURROUND_BELOW_M]
         n = int(hf.nrow)
         xs = np.linspace(-half, half, n)
         gx, gy = np.meshgrid(xs, xs)  # row = y, column = x (MuJoCo hfield layout)

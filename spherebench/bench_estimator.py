@@ -4,9 +4,13 @@ The twin flies a closed-loop scenario (default: the built-in ``estimator_mission
 slope, starts, stops, turns both ways, reversing, a lossy NRF24 link) with the C firmware in
 the loop. The downlink bytes that reach the ground station (after the modelled radio, frames
 lost and all) are captured, decoded with protocol.codec.MavCodec, and every filter gets the
-same decoded messages: the Kalman filter (estimator.pendulum) and the Madgwick, Mahony and
-complementary baselines (estimator.pendulum_baselines). The firmware's own estimate
-(SB_PENDULUM, 10 Hz, held between frames) is reported alongside, not as a baseline.
+same decoded messages (the bench's ground station also reads the rover's stored accelerometer
+calibration, PARAM_REQUEST_READ of ACC_OFF_* / ACC_SCL_*, as ``spherebench gcs`` does on
+connect; the PARAM_VALUE answers go to the filters at their arrival time): the Kalman filter
+(estimator.pendulum) and the Madgwick, Mahony and complementary baselines
+(estimator.pendulum_baselines). The firmware's own estimate (SB_PENDULUM, 10 Hz, held between
+frames) is reported alongside, not as a baseline. ``max_deg_outside_failsafe`` leaves out the
+rows of a failsafe stop and FAILSAFE_SETTLE_S after it (``failsafe_braking_s`` in all).
 
 Error metric: at every trace row (the twin's truth, ``[trace] period``, 100 Hz in the standard
 mission) from ``EVAL_START_S`` = 1.5 s to the end, each filter's
@@ -43,13 +47,21 @@ import numpy as np
 
 from estimator.pendulum import PendulumKalman
 from estimator.pendulum_baselines import ComplementaryBaseline, MadgwickBaseline, MahonyBaseline
-from estimator.pendulum_inputs import PendulumEstimate, PendulumFilter, sample_time_s
+from estimator.pendulum_inputs import (
+    ACCEL_CALIBRATION_PARAMS,
+    PendulumEstimate,
+    PendulumFilter,
+    sample_time_s,
+)
+from groundstation.param_reader import ParamReader
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
 from sim.runner import run_scenario
 from sim.scenario import Scenario, load_scenario
 from sim.sil import GroundLink
 
 DEFAULT_SCENARIO = "estimator_mission"
+FAILSAFE_MODE = 3  # SB_FIRMWARE_MODE_FAILSAFE (protocol/spherebench.xml)
+FAILSAFE_SETTLE_S = 2.0  # a failsafe stop's swing counts this long after it ends, s
 TUNING_SEEDS = (1, 2)
 HELD_OUT_SEEDS = (11, 12, 13)
 EVAL_START_S = 1.5
@@ -67,20 +79,37 @@ FILTERS: dict[str, Callable[[], PendulumFilter]] = {
 }
 
 
-class _Tap:
-    """A GroundLink wrapper that keeps every downlink chunk reaching the ground station."""
+class _GroundStationTap:
+    """A GroundLink wrapper that is the bench's ground station: it decodes every downlink
+    frame that reaches it (kept with its arrival time, s) and, as ``spherebench gcs`` does on
+    connect, reads the rover's stored accelerometer calibration (PARAM_REQUEST_READ of
+    ACCEL_CALIBRATION_PARAMS, paced and re-asked by groundstation.param_reader)."""
 
-    def __init__(self, inner: GroundLink) -> None:
+    def __init__(
+        self, inner: GroundLink, request: tuple[str, ...] = ACCEL_CALIBRATION_PARAMS
+    ) -> None:
         self.inner = inner
-        self.chunks: list[bytes] = []
+        self.messages: list[tuple[float, Any]] = []
+        self._codec = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        self._params = ParamReader(request)
 
     def to_rover(self, now: float) -> bytes:
-        """Pass-through."""
-        return self.inner.to_rover(now)
+        """The operator's frames, and the next parameter request due."""
+        out = self.inner.to_rover(now)
+        mav = getattr(self.inner, "mav", None)
+        if mav is None:
+            return out
+        target = getattr(self.inner, "target", 1)
+        for name in self._params.due(now):
+            out += mav.param_request_read_encode(target, 1, name.encode(), -1).pack(mav)
+        return out
 
     def from_rover(self, data: bytes, now: float) -> None:
-        """Keep the bytes, then pass them on."""
-        self.chunks.append(bytes(data))
+        """Decode and keep the frames, then pass the bytes on."""
+        for m in self._codec.feed(data):
+            self.messages.append((now, m))
+            if m.get_type() == "PARAM_VALUE":
+                self._params.on_param_value(str(m.param_id), float(m.param_value))
         self.inner.from_rover(data, now)
 
     def summary(self) -> dict:
@@ -101,6 +130,7 @@ class Capture:
     frames: dict[str, int]
     fw_forward_rad: np.ndarray | None = None
     calibrated_s: float = 0.0  # when the firmware finished its boot calibration, s
+    braking: np.ndarray | None = None  # per truth row: a failsafe stop or FAILSAFE_SETTLE_S after
 
 
 class _FirmwareEcho:
@@ -124,22 +154,22 @@ def capture(scenario: Scenario, progress: Callable[[float], None] | None = None)
             f"bench estimator: scenario {scenario.name!r} is {scenario.drive.mode!r}; it needs "
             '[drive] mode = "closed-loop" (the filters run on the firmware\'s telemetry)'
         )
-    taps: list[_Tap] = []
+    taps: list[_GroundStationTap] = []
 
     def wrap(g: GroundLink) -> GroundLink:
-        taps.append(_Tap(g))
+        taps.append(_GroundStationTap(g))
         return taps[-1]
 
     res = run_scenario(scenario, progress=progress, wrap_operator=wrap)
-    codec = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
     msgs: list[tuple[float, int, Any]] = []
     frames: dict[str, int] = {}
-    for chunk in taps[0].chunks:
-        for m in codec.feed(chunk):
-            kind = m.get_type()
-            frames[kind] = frames.get(kind, 0) + 1
-            if hasattr(m, "time_boot_ms"):
-                msgs.append((sample_time_s(m.time_boot_ms), len(msgs), m))
+    for arrived, m in taps[0].messages:
+        kind = m.get_type()
+        frames[kind] = frames.get(kind, 0) + 1
+        if hasattr(m, "time_boot_ms"):
+            msgs.append((sample_time_s(m.time_boot_ms), len(msgs), m))
+        elif kind == "PARAM_VALUE":  # no sample time: a parameter holds from its arrival
+            msgs.append((arrived, len(msgs), m))
     msgs.sort(key=lambda r: (r[0], r[1]))
     tr = res.trace
     return Capture(
@@ -152,7 +182,23 @@ def capture(scenario: Scenario, progress: Callable[[float], None] | None = None)
         np.radians(tr["fw_forward_deg"]) if "fw_forward_deg" in tr else None,
         next((m["t"] for m in res.summary.get("firmware", {}).get("modes", [])
               if m["mode"] != "calibrating"), 0.0),
+        _braking_rows(np.asarray(tr["t"]), tr.get("fw_mode")),
     )  # fmt: skip
+
+
+def _braking_rows(t_s: np.ndarray, fw_mode: Any) -> np.ndarray | None:
+    """Rows (bool per trace row) within a failsafe stop or FAILSAFE_SETTLE_S after one."""
+    if fw_mode is None:
+        return None
+    fs = np.asarray(fw_mode) == FAILSAFE_MODE
+    out = fs.copy()
+    last = -np.inf
+    for k in range(len(t_s)):
+        if fs[k]:
+            last = t_s[k]
+        elif t_s[k] - last <= FAILSAFE_SETTLE_S:
+            out[k] = True
+    return out
 
 
 def _wrap(a: float) -> float:
@@ -186,10 +232,15 @@ def errors(
     return np.asarray(ef), np.asarray(el)
 
 
-def _stats(ef: np.ndarray, el: np.ndarray) -> dict[str, float]:
+def _stats(ef: np.ndarray, el: np.ndarray, braking: np.ndarray | None = None) -> dict[str, float]:
     both = np.degrees(np.concatenate([ef, el]))
     f, lat = np.degrees(ef), np.degrees(el)
+    calm = np.ones(len(ef), bool) if braking is None else ~braking
+    calm_both = np.abs(np.concatenate([f[calm], lat[calm]]))
     return {
+        # the max away from failsafe stops (the hardest braking the drivers allow swings the
+        # pendulum past 50 deg: README, "Stops")
+        "max_deg_outside_failsafe": float(np.max(calm_both)) if calm_both.size else 0.0,
         "rms_deg": float(np.sqrt(np.mean(both**2))),
         "max_deg": float(np.max(np.abs(both))),
         "forward_rms_deg": float(np.sqrt(np.mean(f**2))),
@@ -212,6 +263,7 @@ def bench_estimator(
     seeds = list(seeds)
     errs: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in filters}
     errs["firmware_onboard"] = []
+    braking: list[np.ndarray] = []
     frames: dict[str, int] = {}
     bar = None
     if show_progress:
@@ -233,10 +285,15 @@ def bench_estimator(
         for name, make in filters.items():
             errs[name].append(errors(make(), cap))
         errs["firmware_onboard"].append(errors(_FirmwareEcho(), cap))
+        rows = cap.t_s >= EVAL_START_S - 1e-9
+        braking.append(
+            np.zeros(int(rows.sum()), bool) if cap.braking is None else cap.braking[rows]
+        )
     if bar is not None:
         bar.close()
+    brk = np.concatenate(braking)
     stats = {
-        n: _stats(np.concatenate([a for a, _ in v]), np.concatenate([b for _, b in v]))
+        n: _stats(np.concatenate([a for a, _ in v]), np.concatenate([b for _, b in v]), brk)
         for n, v in errs.items()
     }
     onboard = stats.pop("firmware_onboard")
@@ -251,6 +308,7 @@ def bench_estimator(
         "firmware_onboard": onboard,
         "frames_received": frames,
         "imu_frames_lost_fraction": max(0.0, 1.0 - frames.get("SB_IMU_DIFFERENTIAL", 0) / expected),
+        "failsafe_braking_s": float(brk.sum()) * float(np.median(np.diff(cap.t_s))),
         "targets": {
             "rms_deg": TARGET_RMS_DEG,
             "max_deg": TARGET_MAX_DEG,

@@ -262,7 +262,7 @@ def test_estop_is_a_controlled_stop_that_disarms_once_still_with_the_dead_man_re
     bench.run_until(5.0, _hold(speed=1.0, lateral_deg=5.0))
     assert bench.core.mode == "disarmed"  # still for still_time_s: motors off
     # the operator is told it is stopping as asked, not that the link failed
-    assert "rover braking to a stop as asked; off once still" in bench.texts()
+    assert any(t.startswith("rover braking to a stop as asked") for t in bench.texts())
     assert not any(t.startswith("rover FAILSAFE") for t in bench.texts())
     # while it braked, the stick said stop: the dead-man stayed released
     after = [m for k, m in bench.sent("MANUAL_CONTROL") if k > k_stop]

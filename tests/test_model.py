@@ -13,7 +13,7 @@ from sim.scenario import TERRAINS, Physics, Terrain
 from sim.scene import build_scene, scene_path
 from sim.twin import Twin
 
-from .helpers import scenario
+from .helpers import R, scenario
 
 TABLE_4_1 = {  # body: (mass kg, (Ixx, Iyy, Izz) kg m^2 about its COM)
     "shell": (3.65323, (0.13944067462, 0.11423048545, 0.13945905983)),
@@ -101,7 +101,7 @@ def test_every_terrain_geom_meets_the_shell_through_one_explicit_pair(kind):
     shell = m.geom("shell")
     terrain = [
         n
-        for n in ("floor", "step", "ramp", "ramp_crest", "plateau")
+        for n in ("floor", "surround", "step", "ramp", "ramp_crest", "plateau")
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0
     ]
     assert m.npair == len(terrain)
@@ -139,3 +139,18 @@ def test_hold_servos_exist_only_in_hold_mode():
     held = Twin(scenario(duration=1.0, drive={"mode": "hold", "hold": [[0.0, 10.0, 0.0]]}))
     assert held.model.nu == 4
     assert math.degrees(held.pendulum_angles()[0]) == pytest.approx(10.0, abs=1e-6)
+
+
+def test_the_grid_lies_on_a_level_floor_a_rover_can_drive_off_onto():
+    from sim.scene import GRID_SURROUND_BELOW_M
+
+    amp = 0.08
+    m = build_scene(Terrain(kind="grid", amplitude=amp, size=10.0), Physics()).model
+    d = mujoco.MjData(m)
+    # the shell placed 2 m past the grid's edge, just above the floor: it settles on it
+    shell_q = m.jnt_qposadr[m.body("shell").jntadr[0]]
+    d.qpos[shell_q : shell_q + 3] = [7.0, 0.0, -amp - GRID_SURROUND_BELOW_M + R + 0.01]
+    for _ in range(2000):
+        mujoco.mj_step(m, d)
+    z = d.qpos[shell_q + 2]
+    assert z == pytest.approx(-amp - GRID_SURROUND_BELOW_M + R, abs=0.005)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator.pendulum import PendulumKalman, imu_model
+from estimator.pendulum import N_STATES, PendulumKalman, imu_model
 from estimator.pendulum_baselines import ComplementaryBaseline, MadgwickBaseline, MahonyBaseline
 from estimator.pendulum_inputs import (
     ACCEL_LSB_PER_G,
@@ -80,7 +80,7 @@ def test_raw_imu_frames_decode_to_si_units() -> None:
 
 
 def test_imu_model_at_rest_is_gravity_in_the_box_frame() -> None:
-    x = np.zeros(17)
+    x = np.zeros(N_STATES)
     x[0], x[3] = 0.3, -0.1  # pitch, roll
     h = imu_model(x.reshape(-1, 1), pendulum=False)[:, 0]
     up = ry(0.3) @ rx(0.1) @ np.array([0, 0, G0_MPS2])  # R^T g with R = Rx(roll) Ry(-pitch)
@@ -92,7 +92,7 @@ def test_imu_model_has_the_swings_centripetal_acceleration() -> None:
     # pendulum hanging, swinging through the bottom at w rad/s: the IMU 0.12 m below the
     # shaft feels w^2 r towards the shaft (up) on top of 1 g
     w = 2.0
-    x = np.zeros(17)
+    x = np.zeros(N_STATES)
     x[1] = w
     h = imu_model(x.reshape(-1, 1), pendulum=True)[:, 0]
     assert h[1] == pytest.approx(-w)  # the box and pendulum turn about -y

@@ -215,7 +215,9 @@ def test_rover_signs_its_low_rate_telemetry_and_pymavlinks_own_check_accepts_it(
     assert len(msgs) > 300
     signed = [m for m in msgs if m.get_signed()]
     assert {m.get_type() for m in signed} == LOW_RATE  # the arm's ack, the parameter list
-    assert sum(m.get_type() == "PARAM_VALUE" for m in signed) == len(default_params())
+    # the whole list, each index once at least (the session also reads its ACC_* itself)
+    indices = {m.param_index for m in signed if m.get_type() == "PARAM_VALUE"}
+    assert indices == set(range(len(default_params())))
     assert signing.goodsig_count == len(signed) and signing.badsig_count == 0
     # the 5-25 Hz streams unsigned: about 140 frames/s, against ~3/s of status + parameters
     unsigned_types = {m.get_type() for m in msgs if not m.get_signed()}

@@ -27,7 +27,7 @@
 extern "C" {
 #endif
 
-#define RC_ABI_VERSION 3u
+#define RC_ABI_VERSION 4u
 
 /* Operating modes (rc_outputs.mode). */
 enum rc_mode {
@@ -199,6 +199,10 @@ typedef struct {
     float brake_peak_s;            /* longest time above current_limit_a, s (ESCON: 4 s) */
     float lat_kv;                  /* lateral lean per rad/s of shell roll rate, rad s (damps the
                                       ball's sideways rolling across a slope; yaw_rate steering) */
+    float rest_lean_max_rad;       /* a stop disarms once still only if the pendulum's world lean
+                                      (forward and lateral) is within this: level enough to rest
+                                      with the motors off; on steeper ground it holds, armed in
+                                      failsafe, until re-armed or killed, rad */
 } rc_params;
 
 /* The whole state of the core. Opaque to callers; sizeof is part of the ABI. */

@@ -95,6 +95,10 @@ void rc_params_default(rc_params *p) {
     p->yaw_min_speed_mps = 0.1f;
     p->steer_lat_rate_max = 0.15f; /* 0.3 set off the wobble reversing and weaving on slopes */
     p->lat_kv = 0.25f;
+    /* a ball has no brake: with the motors off it rolls away down any slope the pendulum was
+     * holding it on. 2 deg of hold lean is a 0.75 deg slope (theta = asin(R sin(alpha) / a),
+     * a = 0.093 m); the twin's rolling resistance keeps it there */
+    p->rest_lean_max_rad = 2.0f * RC_DEG2RAD;
 
     p->brake_decel_mps2 = 2.5f;
     p->brake_jerk_tau_s = 0.1f;
@@ -141,7 +145,7 @@ int rc_params_valid(const rc_params *p) {
     return steer_ok && p->calibration_s >= 0.0f && p->pack_low_v >= 0.0f &&
            p->pack_low_s >= 0.0f && p->hold_kp >= 0.0f && p->hold_kd >= 0.0f &&
            p->hold_ki >= 0.0f && p->head_kp >= 0.0f && p->head_ki >= 0.0f &&
-           p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f &&
+           p->head_i_max_rad >= 0.0f && p->lat_kv >= 0.0f && p->rest_lean_max_rad >= 0.0f &&
            p->yaw_rate_ki >= 0.0f &&
            p->brake_jerk_tau_s >= 0.0f && p->brake_peak_s >= 0.0f;
 }
@@ -263,7 +267,10 @@ void rc_tick(rc_ctx *ctx, const rc_inputs *in, rc_outputs *out) {
     } else if (ctx->mode == RC_MODE_FAILSAFE) {
         rc_ctl_step(ctx, 0.0f, 0.0f, 1, dt, out);
         ctx->still_s = fabsf(ctx->speed) < p->still_speed_mps ? ctx->still_s + dt : 0.0f;
-        if (ctx->still_s >= p->still_time_s) {
+        /* on a slope the pendulum is what holds the ball: stay armed, holding */
+        const int level = fabsf(ctx->theta) <= p->rest_lean_max_rad &&
+                          fabsf(ctx->lambda) <= p->rest_lean_max_rad;
+        if (ctx->still_s >= p->still_time_s && level) {
             ctx->mode = RC_MODE_DISARMED;
             out->current_a[0] = out->current_a[1] = 0.0f;
             out->saturated = 0;

@@ -70,6 +70,7 @@ static const param_entry PARAMS[] RC_PARAM_FLASH = {
     P("YAW_MIN_SPD", yaw_min_speed_mps), P("STEER_LAT_RATE", steer_lat_rate_max),
     P("BRK_DECEL", brake_decel_mps2), P("BRK_JERK_TAU", brake_jerk_tau_s),
     R("BRK_CURR_A", brake_current_a), P("BRK_PEAK_S", brake_peak_s), P("LAT_KV", lat_kv),
+    P("REST_LEAN_MAX", rest_lean_max_rad),
 };
 #undef P
 #undef R

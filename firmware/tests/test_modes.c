@@ -97,6 +97,38 @@ static void test_disarm_command_then_arm_edge_rearms(void **state) {
     assert_int_equal(r.out.mode, RC_MODE_ARMED);
 }
 
+static void test_a_stop_on_a_slope_holds_armed_instead_of_letting_the_ball_roll(void **state) {
+    (void)state;
+    rig r;
+    rig_init(&r, NULL);
+    rig_set_box_tilt(&r, 12.0 * RC_DEG2RAD); /* resting on a 4 deg slope: held at 12 deg */
+    rig_calibrate(&r);
+    rig_arm(&r);
+    rig_run(&r, rig_ticks_for(&r, 3.0)); /* the estimate settles on the tilt */
+    assert_near(r.out.forward_rad, 12.0 * RC_DEG2RAD, 0.01);
+    /* link lost: failsafe; still, but the pendulum holds the ball: no disarm, motors on */
+    const int max_ticks = rig_ticks_for(&r, r.p.failsafe_timeout_s + r.p.still_time_s) + 10;
+    ticks_until_mode_leaves(&r, RC_MODE_ARMED, 0, max_ticks);
+    assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    for (int k = 0; k < rig_ticks_for(&r, 10.0 * r.p.still_time_s); ++k) {
+        rig_tick(&r);
+        assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    }
+    assert_true(r.out.current_a[0] != 0.0f && r.out.current_a[1] != 0.0f);
+    /* the link is back: the next arm resumes */
+    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 1), RC_CMD_OK);
+    rig_tick(&r);
+    assert_int_equal(r.out.mode, RC_MODE_ARMED);
+    /* a disarm on the slope is the same controlled stop: it holds; a kill cuts the motors */
+    assert_int_equal(rig_command(&r, 0.0f, 0.0f, 0), RC_CMD_OK);
+    rig_run(&r, rig_ticks_for(&r, 3.0 * r.p.still_time_s));
+    assert_int_equal(r.out.mode, RC_MODE_FAILSAFE);
+    assert_int_equal(rig_kill(&r), RC_CMD_OK);
+    rig_tick(&r);
+    assert_int_equal(r.out.mode, RC_MODE_DISARMED);
+    assert_motors_off(&r);
+}
+
 static void test_fresh_arm_edge_required_after_failsafe_disarm(void **state) {
     (void)state;
     rig r;
@@ -617,6 +649,7 @@ int main(void) {
         cmocka_unit_test(test_forced_disarm_zeroes_currents_at_once),
         cmocka_unit_test(test_disarm_while_rolling_brakes_to_still_then_disarms),
         cmocka_unit_test(test_failsafe_brakes_to_zero_then_disarms_once_still),
+        cmocka_unit_test(test_a_stop_on_a_slope_holds_armed_instead_of_letting_the_ball_roll),
         cmocka_unit_test(test_link_recovery_in_failsafe_resumes_armed),
         cmocka_unit_test(test_disarm_in_failsafe_keeps_braking_a_forced_one_cuts),
         cmocka_unit_test(test_non_finite_command_refused),
