@@ -5,7 +5,8 @@ Keys of rover R (bridge.session.Keys): frames out on ``gcs/tx`` (one sample per 
 frames), frames in on ``gcs/rx``; ``bridge/status`` tells it which endpoint the bridge routes
 to (a switch becomes an event); ``twin/truth`` (only a twin sends it) lets it score its own
 pendulum estimate. Zenoh delivers in its own threads; the callbacks only queue, and one loop
-in the caller's thread does everything else every LOOP_PERIOD_S of wall time.
+in the caller's thread does everything else every LOOP_PERIOD_S of wall time. On the way out
+(Ctrl-C, a confirmed quit) ``stop_rover`` brings an armed rover to a controlled stop first.
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ by the session on its own period; this only bounds its jitter)."""
 
 
 STATUS_PERIOD_S = 1.0
+EXIT_STOP_S = 6.0
+"""How long a quitting ground station waits for the rover to stop and disarm, s (braking from
+2.5 m/s takes 1.5 s, then still_time_s at rest)."""
 """Wall time between two status lines on the terminal."""
 
 
@@ -159,10 +163,36 @@ class ZenohGroundStation:
                 break
             if until is not None and until(now):
                 break
+            if self.station.quit_requested:
+                break
             next_t += LOOP_PERIOD_S
             if next_t < now:
                 next_t = now  # behind: no burst of catch-up passes
             stop.wait(max(0.0, next_t - now))
+
+    def stop_rover(self, timeout_s: float = EXIT_STOP_S) -> str:
+        """Before the ground station exits: bring an armed rover to a controlled stop and wait
+        (up to ``timeout_s`` of wall time) for it to disarm; one line saying how it ended. The
+        operator's input is let go first (neutral, dead-man released)."""
+        st, s = self.station, self.station.session
+        if s is None or not s.rover_armed:
+            return "rover not armed: nothing to stop"
+        if s.link_state == "lost":
+            return "link down: the rover's own failsafe stops it (0.5 s after its last command)"
+        st.parts.input = None
+        s.request_stop(self.clock(), "quitting")
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            self.step()
+            if s.rover_armed is False:
+                return "rover stopped and disarmed"
+            time.sleep(LOOP_PERIOD_S)
+        if s.rover_mode == "failsafe":
+            return (
+                "rover stopped but still armed, holding in failsafe (a slope: with its motors "
+                "off it would roll); kill it (K) or re-arm"
+            )
+        return f"rover did not disarm within {timeout_s:g} s (mode {s.rover_mode})"
 
     def close(self) -> None:
         """Undeclare the keys (the Zenoh session stays open)."""

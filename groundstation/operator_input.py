@@ -67,6 +67,9 @@ class OperatorInput:
     """Emergency stop (controlled: brake, hold, then motors off) pressed since the last sample."""
     kill: bool = False
     """Kill (motors off at once; the rover coasts) pressed since the last sample."""
+    quit: bool = False
+    """Quit asked for (and confirmed) since the last sample: the ground station stops and
+    disarms the rover, then exits."""
     source: str = ""
     """Which device made it ("joystick", "keyboard", "script")."""
 

@@ -272,6 +272,14 @@ class GcsSession:
                 "pendulum filter calibrates the accelerometers from their boot window instead",
             )
 
+    def request_stop(self, now_s: float, why: str) -> None:
+        """A controlled stop, as a disarm press (``why`` says who asked, for the event): the
+        rover brakes to still, then disarms on level ground; MANUAL_CONTROL goes on with the
+        dead-man released while it is armed."""
+        self._armed_intent = False
+        self._event(now_s, "warning", f"{why}: controlled stop sent (brake to still, then off)")
+        self._start(now_s, "disarm", 0.0, 0.0)
+
     @property
     def rover_params(self) -> dict[str, float]:
         """The rover parameters read so far (its accelerometer calibration), by MAVLink name."""

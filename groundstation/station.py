@@ -96,6 +96,9 @@ class GroundStation:
         """``session``: groundstation.session.GcsSession (or None for a listen-only replay)."""
         self.session = session
         self.parts = parts or StationParts()
+        self.quit_requested = False
+        """True once the operator asked to quit (a confirmed q): the loop ends, then the exit
+        stop runs (groundstation.session.GcsSession.exit_stop)."""
         self.codec = MavCodec()
         self.vehicle = VehicleState()
         self.score = EstimatorScore()
@@ -223,6 +226,8 @@ class GroundStation:
         if self.session is None:
             return b""
         inp = self.parts.input.poll(now) if self.parts.input is not None else None
+        if inp is not None and inp.quit:
+            self.quit_requested = True
         out = self.session.tick(now, inp)
         self._drain_session_events(now)
         if out and self.parts.log is not None:

@@ -84,7 +84,7 @@ def run_demo(
             joystick_index=0, save=str(out / "demo.rrd"), viewer=viewer,
             log=str(out / "demo.tlog"), no_log=False, mavlink_out=None, duration=None,
             json=False, listen=None, connect=[bridge_ep], multicast_scouting=False,
-            battery_calibration=None,
+            battery_calibration=None, leave_armed=False,
         )  # fmt: skip
         summary = run_gcs(args)
     plot_mission(out / "demo.tlog", out / "demo.png", "spherebench demo: the ground station's view")

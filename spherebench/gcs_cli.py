@@ -234,6 +234,10 @@ def run_gcs(args: argparse.Namespace) -> dict:
         until = source.finished if hasattr(source, "finished") else None
         with stop_on_signals(stop):
             app.run(stop, args.duration, until)
+            if args.leave_armed:
+                print("gcs: --leave-armed: the rover is left as it is", file=sys.stderr)
+            else:
+                print(f"gcs: {app.stop_rover()}", file=sys.stderr)
         app.close()
     finally:
         if station is not None:
@@ -374,6 +378,12 @@ def add_parsers(sub: Any) -> None:
 
     add_signing_argument(g)
     g.add_argument("--duration", type=float, help="stop after this many seconds")
+    g.add_argument(
+        "--leave-armed",
+        action="store_true",
+        help="on exit (Ctrl-C, q q, --duration, a finished script) leave the rover as it is; "
+        "by default an armed rover is brought to a controlled stop and disarmed first",
+    )
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_zenoh_arguments(g, "nothing", BRIDGE_DEFAULT_LISTEN)
     g.set_defaults(func=_one_line_errors("gcs", cmd_gcs))

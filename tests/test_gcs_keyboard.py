@@ -8,8 +8,11 @@ import select
 import termios
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from groundstation.keyboard import (
+    ESC_TIMEOUT_S,
     LATERAL_STEP_DEG,
     SPEED_STEP_MPS,
     KeyboardInput,
@@ -101,6 +104,42 @@ def test_an_arrow_split_across_reads_is_still_one_key():
     assert dec.feed(b"Aw") == ["up", "up"]
     assert dec.feed(b"\x1bOD") == ["left"]  # application cursor mode
     assert dec.feed(b"\x1b[5~x") == []  # page-up and an unused key: ignored
+
+
+def test_a_stray_escape_never_holds_back_the_e_stop():
+    # the measured bug: ESC then Space waited for a third byte
+    assert "estop" in KeyDecoder().feed(b"\x1b ")
+    dec = KeyDecoder()
+    assert dec.feed(b"\x1b") == []
+    assert dec.feed(b" ") == ["estop"]
+    dec = KeyDecoder()
+    assert dec.feed(b"\x1b[1;") == []  # an unfinished sequence...
+    assert dec.feed(b" ") == ["estop"]  # ...ends at the Space
+    assert dec.feed(b"\x1bf") == ["disarm"]  # Escape, then f: the f is a disarm
+
+
+def test_an_unfinished_escape_sequence_is_dropped_after_the_timeout():
+    dec = KeyDecoder()
+    assert dec.feed(b"\x1b[", now_s=10.0) == []
+    # the rest of an arrow 60 ms later is no longer an arrow: its final byte stands alone
+    assert dec.feed(b"A", now_s=10.0 + ESC_TIMEOUT_S + 0.01) == ["left"]  # "A": a left key
+    assert dec.feed(b"\x1b[", now_s=20.0) == []
+    assert dec.feed(b"A", now_s=20.0 + 0.5 * ESC_TIMEOUT_S) == ["up"]  # in time: the arrow
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    prefix=st.lists(st.binary(max_size=12), max_size=6),
+    gaps=st.lists(st.floats(0.0, 0.2), min_size=7, max_size=7),
+)
+def test_any_input_then_space_is_an_e_stop_in_the_same_poll(prefix, gaps):
+    dec, state = KeyDecoder(), KeyboardState()
+    t = 0.0
+    for chunk, gap in zip(prefix, gaps, strict=False):
+        t += gap
+        state.apply(dec.feed(chunk, now_s=t))
+    out = state.apply(dec.feed(b" ", now_s=t + gaps[-1]))
+    assert out.estop and not out.enable and out.speed_mps == 0.0
 
 
 def test_the_terminal_is_cbreak_while_open_and_restored_on_close(pty):
