@@ -35,17 +35,37 @@ EXIT_STOP_S = 6.0
 """Wall time between two status lines on the terminal."""
 
 
-def status_line(station: GroundStation, now: float) -> str:
-    """The operator's one-line view: the session's link line, then speed, lateral angle and
-    battery (what a pilot glances at)."""
-    v, b = station.vehicle, station.battery_estimate
-    parts = [station.session.status_line(now)] if station.session is not None else []
+def status_line(station: GroundStation, now: float, endpoint: str | None = None) -> str:
+    """The operator's one-line view, the same for keyboard, joystick and script: what is
+    commanded ("cmd": speed, steering reference, dead-man), the session's link line (link,
+    rover mode, loss, heartbeat age, a pending command, the e-stop latch), the bridge's
+    endpoint, then what is measured ("meas": speed; the pendulum estimate) and the battery
+    (SoC, remaining time). Commands and measurements are labelled apart: the steering
+    reference is the joint's, the pendulum angles are the world's."""
+    v, b, inp = station.vehicle, station.battery_estimate, station.last_input
+    parts = []
+    if inp is not None:
+        parts.append(
+            f"cmd {inp.speed_mps:+.2f} m/s steer {inp.lateral_deg:+.0f} deg "
+            f"dead-man {'ON' if inp.enable else 'off'}"
+        )
+    if station.session is not None:
+        parts.append(station.session.status_line(now))
+    if endpoint is not None:
+        parts.append(f"endpoint {endpoint}")
+    meas = []
     if v.speed_mps is not None:
-        parts.append(f"{v.speed_mps:+.2f} m/s")
-    if v.lateral_rad is not None:
-        parts.append(f"lateral {math.degrees(v.lateral_rad):+.1f} deg")
+        meas.append(f"{v.speed_mps:+.2f} m/s")
+    est = station.pendulum_now()
+    if est is not None:
+        meas.append(
+            f"pendulum fwd {math.degrees(est[0]):+.1f} lat {math.degrees(est[1]):+.1f} deg"
+        )
+    if meas:
+        parts.append("meas " + " ".join(meas))
     if b is not None and math.isfinite(b.soc):
-        parts.append(f"SoC {100 * b.soc:.0f} %")
+        left = f", {b.remaining_s / 60.0:.0f} min" if math.isfinite(b.remaining_s) else ""
+        parts.append(f"SoC {100 * b.soc:.0f} %{left}")
     return " | ".join(parts)
 
 
@@ -131,7 +151,7 @@ class ZenohGroundStation:
             st.guard("log", log.maybe_flush, st.parts.wall_us(now))
         if self.show is not None and now >= self._next_show:
             self._next_show = now + STATUS_PERIOD_S
-            self.show(status_line(st, now))
+            self.show(status_line(st, now, self.endpoint))
 
     def _bridge_status(self, status: dict) -> None:
         now = self.clock()

@@ -5,7 +5,8 @@ Keys::
 
     w / Up      speed +0.1 m/s            s / Down    speed -0.1 m/s
     a / Left    lateral +2 deg (left)     d / Right   lateral -2 deg (right)
-    c           centre: speed 0, lateral 0
+    c           centre the steering (lateral 0; the speed stays)
+    x           speed 0 (the steering stays)
     Enter       dead-man on / off (a toggle: terminals cannot report a key held down);
                 switching it off also centres, so switching it on never lurches
     r           arm                       f           disarm
@@ -39,7 +40,8 @@ LATERAL_MAX_DEG = 25.0
 """Keyboard lateral travel, degrees (the firmware default LAT_MAX is 25.8 deg)."""
 
 KEYS_HELP = (
-    "keys: w/s or Up/Down speed +-0.1 m/s, a/d or Left/Right lateral +-2 deg, c centre, "
+    "keys: w/s or Up/Down speed +-0.1 m/s, a/d or Left/Right lateral +-2 deg, c centre the "
+    "steering, x speed 0, "
     "Enter dead-man on/off, r arm, f disarm, Space E-STOP (brake, then off), K kill (off now), "
     "q q quit (stops and disarms the rover first)"
 )
@@ -48,7 +50,8 @@ _ARROWS = {b"A": "up", b"B": "down", b"C": "right", b"D": "left"}
 _PLAIN = {
     ord("w"): "up", ord("s"): "down", ord("a"): "left", ord("d"): "right",
     ord("W"): "up", ord("S"): "down", ord("A"): "left", ord("D"): "right",
-    ord("c"): "centre", ord("C"): "centre", ord("r"): "arm", ord("R"): "arm",
+    ord("c"): "centre", ord("C"): "centre", ord("x"): "zero", ord("X"): "zero",
+    ord("r"): "arm", ord("R"): "arm",
     ord("f"): "disarm", ord("F"): "disarm", ord(" "): "estop", ord("K"): "kill",
     ord("\r"): "enable", ord("\n"): "enable", ord("q"): "quit", ord("Q"): "quit",
 }  # fmt: skip
@@ -165,7 +168,9 @@ class KeyboardState:
             elif key == "right":
                 self.lateral_deg = max(-LATERAL_MAX_DEG, self.lateral_deg - LATERAL_STEP_DEG)
             elif key == "centre":
-                self.speed_mps = self.lateral_deg = 0.0
+                self.lateral_deg = 0.0
+            elif key == "zero":
+                self.speed_mps = 0.0
             elif key == "enable":
                 self.enable = not self.enable
                 if not self.enable:
@@ -241,8 +246,11 @@ class KeyboardInput:
             data += chunk
         if self.hung_up:
             return OperatorInput(source=SOURCE)
-        asked = self._state.quit_asked_s
+        asked, enabled = self._state.quit_asked_s, self._state.enable
         inp = self._state.apply(self._decoder.feed(data, now_s), now_s)
+        if self._help is not None and inp.enable != enabled:
+            state = "ON (driving)" if inp.enable else "off (stopped, centred)"
+            print(f"keyboard: dead-man {state}", file=self._help, flush=True)
         if self._help is not None and asked is None and self._state.quit_asked_s is not None:
             print(
                 f"press q again within {QUIT_CONFIRM_S:g} s to quit (the rover is stopped and "

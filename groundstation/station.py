@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from groundstation.operator_input import OperatorInput
 from groundstation.vehicle import VehicleState
 from protocol.codec import ROVER_SYSTEM_ID, MavCodec, split_frames
 
@@ -97,6 +98,8 @@ class GroundStation:
         self.session = session
         self.parts = parts or StationParts()
         self.quit_requested = False
+        self.last_input: OperatorInput | None = None
+        """The operator's last input sample (the status line shows what is commanded)."""
         """True once the operator asked to quit (a confirmed q): the loop ends, then the exit
         stop runs (groundstation.session.GcsSession.exit_stop)."""
         self.codec = MavCodec()
@@ -226,13 +229,29 @@ class GroundStation:
         if self.session is None:
             return b""
         inp = self.parts.input.poll(now) if self.parts.input is not None else None
-        if inp is not None and inp.quit:
-            self.quit_requested = True
+        if inp is not None:
+            self.last_input = inp
+            self.quit_requested = self.quit_requested or inp.quit
         out = self.session.tick(now, inp)
         self._drain_session_events(now)
         if out and self.parts.log is not None:
             self.guard("log", self._log_uplink, out, now)
         return out
+
+    def pendulum_now(self) -> tuple[float, float] | None:
+        """(forward, lateral) pendulum angles (rad, world frame) at the rover's latest time:
+        the ground filter's estimate, else the firmware's own (SB_PENDULUM), else None."""
+        v = self.vehicle
+        if v.time_s is None:
+            return None
+        est = None
+        if self.parts.pendulum is not None:
+            est = self.guard("pendulum", self.parts.pendulum.estimate, v.time_s)
+        if est is not None:
+            return est.forward_rad, est.lateral_rad
+        if v.forward_rad is not None and v.lateral_rad is not None:
+            return v.forward_rad, v.lateral_rad
+        return None
 
     def _log_uplink(self, data: bytes, now: float) -> None:
         t_us = self.parts.wall_us(now)

@@ -50,7 +50,7 @@ def test_keys_typed_on_the_terminal_drive_the_references(pty):
         b = kb.poll(0.04)
         _type(master, slave, b"\x1b[D\x1b[Cd")  # left, right arrows, then d
         c = kb.poll(0.08)
-        _type(master, slave, b"c")
+        _type(master, slave, b"cx")  # centre the steering, then speed 0
         d = kb.poll(0.12)
     finally:
         kb.close()
@@ -103,7 +103,7 @@ def test_an_arrow_split_across_reads_is_still_one_key():
     assert dec.feed(b"[") == []
     assert dec.feed(b"Aw") == ["up", "up"]
     assert dec.feed(b"\x1bOD") == ["left"]  # application cursor mode
-    assert dec.feed(b"\x1b[5~x") == []  # page-up and an unused key: ignored
+    assert dec.feed(b"\x1b[5~z") == []  # page-up and an unused key: ignored
 
 
 def test_a_stray_escape_never_holds_back_the_e_stop():
@@ -194,3 +194,17 @@ def test_shift_k_is_the_kill_and_space_the_controlled_e_stop():
     kill = state.apply(dec.feed(b"K"))
     assert kill.kill and not kill.estop and not kill.enable and kill.speed_mps == 0.0
     assert not state.apply(dec.feed(b"k")).kill  # lower case is not a kill: it takes a shift
+
+
+def test_c_centres_the_steering_only_and_x_zeroes_the_speed_only():
+    k = KeyboardState()
+    k.apply(["enable", "up", "up", "up", "left", "left"])
+    centred = k.apply(["centre"])
+    assert centred.lateral_deg == 0.0 and centred.speed_mps == pytest.approx(0.3)
+    k.apply(["right"])
+    stopped = k.apply(["zero"])
+    assert stopped.speed_mps == 0.0 and stopped.lateral_deg == -2.0 and stopped.enable
+    # the measured surprise: centring and then slowing down never drives backwards
+    k2 = KeyboardState()
+    k2.apply(["enable", "up", "up", "up", "up", "up", "centre"])
+    assert k2.apply(["down", "down"]).speed_mps == pytest.approx(0.3)

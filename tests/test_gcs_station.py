@@ -95,3 +95,20 @@ def test_the_ground_battery_estimator_takes_the_benchs_divider_calibration(tmp_p
     path.write_text(format_calibration(cal))
     assert battery_estimator(str(path)).p.voltage_scale == pytest.approx(cal.gain)
     assert battery_estimator().p.voltage_scale == 1.0
+
+
+def test_the_status_line_labels_what_is_commanded_apart_from_what_is_measured():
+    from groundstation.operator_input import OperatorInput
+
+    class Stick:
+        def poll(self, now_s: float) -> OperatorInput:
+            return OperatorInput(0.4, -6.0, True, source="test")
+
+    st = GroundStation(GcsSession(), StationParts(battery=battery_estimator()))
+    st.parts.input = Stick()
+    _play(st)
+    st.step(4.0)
+    line = status_line(st, 4.0, "twin")
+    assert line.startswith("cmd +0.40 m/s steer -6 deg dead-man ON | link connected")
+    assert "endpoint twin" in line and "| meas " in line and "pendulum fwd" in line
+    assert "SoC" in line
