@@ -254,17 +254,27 @@ def compare(
         peak = max((abs(d) for d in diffs), default=None)
         coverage = len(common) / len(rec) if rec else None
         limit = th.get(name)
-        ok: bool | None = (not rec) or (
-            rms is not None
-            and (limit is None or rms <= limit)
-            and coverage is not None
-            and coverage >= MIN_COVERAGE
+        covered = coverage is not None and coverage >= MIN_COVERAGE and rms is not None
+        first = None
+        if limit is not None:
+            first = next(
+                (k / 1000.0 for k, d in zip(common, diffs, strict=True) if abs(d) > limit), None
+            )
+        if not rec:
+            status = "not in the log"
+        elif not covered:
+            status = "not covered"  # the new run does not have enough of its samples to judge
+        elif limit is None:
+            status = "integrated"
+        else:
+            status = "ok" if rms <= limit else "departs"  # type: ignore[operator]
+        ok: bool | None = {"not in the log": True, "ok": True, "integrated": None}.get(
+            status, False
         )
-        if limit is None and rec:
-            ok = None if rms is not None and (coverage or 0.0) >= MIN_COVERAGE else False
         out["signals"][name] = {
             "n_recorded": len(rec), "n_new": len(cur), "n_common": len(common),
             "coverage": coverage, "rms": rms, "max": peak, "threshold_rms": limit, "ok": ok,
+            "status": status, "first_exceeds_s": first,
         }  # fmt: skip
         out["ok"] = out["ok"] and ok is not False
     rec_modes, new_modes = recorded.modes, _in_window(new.modes, recorded)
@@ -275,7 +285,7 @@ def compare(
             default=0.0)
         if rec_seq == new_seq else None
     )  # fmt: skip
-    modes_ok = shift is not None and shift <= mode_tol_s
+    modes_ok = bool(shift is not None and shift <= mode_tol_s)
     out["modes"] = {
         "recorded": [{"t_s": t / 1000.0, "mode": m} for t, m in recorded.modes],
         "new": [{"t_s": t / 1000.0, "mode": m} for t, m in new_modes],
@@ -284,7 +294,32 @@ def compare(
         "ok": modes_ok,
     }
     out["ok"] = out["ok"] and modes_ok
+    out["verdict"] = _verdict(out)
     return out
+
+
+def _verdict(report: dict[str, Any]) -> str:
+    """One line: "same flight", or what departed (each signal with its RMS, max and the first
+    time it left its limit), what the re-fly did not cover, and a different mode sequence."""
+    why = []
+    for name, s in report["signals"].items():
+        if s["status"] == "departs":
+            at = "" if s["first_exceeds_s"] is None else f", first past {s['threshold_rms']:.3g} "
+            at += "" if s["first_exceeds_s"] is None else f"at {s['first_exceeds_s']:.2f} s"
+            why.append(f"{name} departs (rms {s['rms']:.3g}, max {s['max']:.3g}{at})")
+        elif s["status"] == "not covered":
+            why.append(f"{name}: only {100 * (s['coverage'] or 0.0):.0f} % of its samples re-flown")
+    m = report["modes"]
+    if not m["ok"]:
+        why.append(
+            "mode changes differ"
+            if m["max_shift_s"] is None
+            else f"mode changes moved by {m['max_shift_s']:.2f} s "
+            f"(tolerance {m['tolerance_s']:g} s)"
+        )
+    if not why:
+        return "same flight"
+    return "DEPARTS from the recording: " + "; ".join(why)
 
 
 class RecordedGround:
@@ -373,8 +408,10 @@ def resim(
     if not uplink:
         raise ResimError(f"{log.path}: no ground-station frames in the log: nothing to re-fly")
     if clock.source != "sidecar":
+        # a live twin runs until it is stopped, whatever its scenario's duration: re-fly the
+        # whole log
         span_s = clock.sim_us(log.end_us) / 1e6 + sc.firmware.tick
-        sc = replace(sc, duration=max(sc.firmware.tick, min(sc.duration, span_s)))
+        sc = replace(sc, duration=max(sc.firmware.tick, span_s))
     ground = RecordedGround(uplink)
 
     def use_recording(_scripted: GroundLink) -> GroundLink:
@@ -418,7 +455,10 @@ def format_resim(report: dict[str, Any]) -> list[str]:
         rms = "-" if s["rms"] is None else f"{s['rms']:.4g}"
         peak = "-" if s["max"] is None else f"{s['max']:.4g}"
         limit = "-" if s["threshold_rms"] is None else f"{s['threshold_rms']:.4g}"
-        verdict = {True: "ok", False: "DEPARTS", None: "(integrated: no limit)"}[s["ok"]]
+        verdict = {
+            "ok": "ok", "departs": "DEPARTS", "not covered": "NOT COVERED",
+            "integrated": "(integrated: no limit)",
+        }[s["status"]]  # fmt: skip
         lines.append(
             f"  {name:16s} {s['n_common']:6d} {s['coverage']:6.0%} {rms:>10s} {peak:>10s} "
             f"{limit:>10s} {verdict}"
@@ -428,7 +468,7 @@ def format_resim(report: dict[str, Any]) -> list[str]:
         "different sequence" if m["max_shift_s"] is None else f"max shift {m['max_shift_s']:.2f} s"
     )
     lines.append(f"  mode changes: {len(m['recorded'])} recorded, {len(m['new'])} new, {shift}")
-    lines.append("  verdict: " + ("same flight" if report["ok"] else "DEPARTS from the recording"))
+    lines.append("  verdict: " + report["verdict"])
     return lines
 
 

@@ -6,6 +6,7 @@ against the recorded files."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import itertools
 import json
@@ -22,6 +23,7 @@ from spherebench.cli import main
 from spherebench.demo import loopback_twin_and_bridge
 
 ROVER = "gcs1"
+TWIN_DURATION_S = 4.0  # the twin's scenario says 4 s; the scripted mission flies 9
 # arm at 2 s: well after the rover's 1-s boot calibration, so the arm is never retried because
 # the rover was still calibrating (a retry moves the arm by 0.5 s, in resim as much as live)
 SCRIPT = """
@@ -52,7 +54,10 @@ def mission(tmp_path_factory):
         with lock:
             truth.append((d["x"], d["y"]))
 
-    with loopback_twin_and_bridge(ROVER, load_scenario("demo")) as (_, bridge, bridge_ep):
+    # a twin scenario shorter than the mission: a live twin runs until stopped, whatever its
+    # duration, and resim must re-fly the whole log all the same
+    twin = dataclasses.replace(load_scenario("demo"), duration=TWIN_DURATION_S)
+    with loopback_twin_and_bridge(ROVER, twin) as (_, bridge, bridge_ep):
         sub = bridge.session.declare_subscriber(f"spherebench/{ROVER}/twin/truth", keep_position)
         args = [
             "gcs", "--rover", ROVER, "--connect", bridge_ep, "--script", str(script),
@@ -169,6 +174,9 @@ def test_the_live_mission_resimulates_as_the_same_flight(mission, capsys):
     r = json.loads(capsys.readouterr().out)
     departed = {k: v["rms"] for k, v in r["signals"].items() if v["ok"] is False}
     assert code == 0 and r["ok"] is True and r["uplink_frames_fed"] > 100, (departed, r["modes"])
+    # the whole 9 s log, not the twin scenario's 4 s
+    assert r["sim_seconds"] >= 8.5 > TWIN_DURATION_S and r["verdict"] == "same flight"
+    assert all(s["coverage"] >= 0.95 for s in r["signals"].values() if s["n_recorded"])
 
 
 def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsys):

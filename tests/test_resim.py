@@ -168,3 +168,28 @@ def test_a_live_logs_clock_follows_a_twin_that_fell_behind_and_resynchronised():
     before, after = samples[50][0], samples[200][0]
     assert clock.sim_us(before) == pytest.approx(50 * 40_000, abs=1)
     assert clock.sim_us(after) == pytest.approx(200 * 40_000, abs=1)  # not 0.25 s late
+
+
+def test_a_signal_the_re_fly_did_not_cover_is_not_called_departed():
+    rec = Telemetry({"speed_mps": {float(k): 0.0 for k in range(0, 100_000, 100)}}, [(0.0, 2)])
+    short = Telemetry({"speed_mps": {float(k): 0.0 for k in range(0, 7_000, 100)}}, [(0.0, 2)])
+    r = compare(rec, short)
+    s = r["signals"]["speed_mps"]
+    assert s["rms"] == 0.0 and s["status"] == "not covered" and not r["ok"]
+    assert "departs" not in r["verdict"] and "7 % of its samples" in r["verdict"]
+
+
+def test_a_departure_names_the_signal_its_rms_max_and_when_it_first_left_its_limit():
+    base = {float(k): 0.0 for k in range(0, 10_000, 100)}
+    moved = {k: (0.5 if k >= 6_000 else 0.0) for k in base}
+    r = compare(
+        Telemetry({"speed_mps": base}, [(0.0, 2)]), Telemetry({"speed_mps": moved}, [(0.0, 2)])
+    )
+    s = r["signals"]["speed_mps"]
+    assert s["status"] == "departs" and s["first_exceeds_s"] == pytest.approx(6.0)
+    assert r["verdict"].startswith("DEPARTS from the recording: speed_mps departs (rms ")
+    assert "max 0.5" in r["verdict"] and "at 6.00 s" in r["verdict"]
+    same = compare(
+        Telemetry({"speed_mps": base}, [(0.0, 2)]), Telemetry({"speed_mps": base}, [(0.0, 2)])
+    )
+    assert same["verdict"] == "same flight" and same["signals"]["speed_mps"]["status"] == "ok"
