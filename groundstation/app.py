@@ -58,9 +58,7 @@ def status_line(station: GroundStation, now: float, endpoint: str | None = None)
         meas.append(f"{v.speed_mps:+.2f} m/s")
     est = station.pendulum_now()
     if est is not None:
-        meas.append(
-            f"pendulum fwd {math.degrees(est[0]):+.1f} lat {math.degrees(est[1]):+.1f} deg"
-        )
+        meas.append(f"pendulum fwd {math.degrees(est[0]):+.1f} lat {math.degrees(est[1]):+.1f} deg")
     if meas:
         parts.append("meas " + " ".join(meas))
     if b is not None and math.isfinite(b.soc):
