@@ -27,6 +27,8 @@ from urllib.parse import quote
 import numpy as np
 import rerun.blueprint as rrb
 
+from groundstation.rerun_modes import MODES as VIEWER_MODES
+
 SHELL_RADIUS_M = 0.25
 """Shell radius, m (0.5 m ball; ``sim/models/rover.xml`` geom ``shell``)."""
 PENDULUM_COM_M = 0.1336
@@ -44,7 +46,7 @@ SHELL_PATH = "world/rover/shell"
 PENDULUM_PATH = "world/rover/pendulum"
 PATH_PREFIX = "world/path"
 EVENTS_PATH = "events"
-MODES = ("auto", "spawn", "web", "none", "memory")
+MODES = VIEWER_MODES
 
 
 class ViewError(ValueError):

@@ -30,12 +30,45 @@ import argparse
 import json
 import sys
 from dataclasses import replace
+from importlib import import_module
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from sim.firmware import FirmwareError
-from sim.runner import RunResult, SimulationError, run_scenario
 from sim.scenario import ScenarioError, builtin_description, list_builtin, load_scenario
 from spherebench.output import finite_json, write_plot_png, write_trace_csv
+
+if TYPE_CHECKING:
+    from sim.runner import RunResult
+
+# The commands other modules add, and the help each gives: ``spherebench --help`` shows them
+# without importing their modules, and a command's module is imported only when it runs (so
+# ``spherebench gcs`` on a real rover never loads MuJoCo; tests/test_cli_start.py checks that
+# these lines match the modules' own).
+MODULE_COMMANDS: dict[str, tuple[str, str]] = {
+    "twin": ("spherebench.live", "the live twin over Zenoh, paced to the wall clock"),
+    "bridge": ("spherebench.live", "route the ground station's Zenoh keys to an endpoint"),
+    "gcs": ("spherebench.gcs_cli", "the ground station: drive, watch, estimate, log"),
+    "replay": ("spherebench.gcs_cli", "a mission log through the ground station, as live"),
+    "mission": ("spherebench.mission_cli", "mission tools"),
+    "resim": (
+        "spherebench.mission_cli",
+        "re-fly a mission log's recorded commands in the twin, report the departure",
+    ),
+    "hil": ("spherebench.hil_cli", "the twin's plant against a controller board on CAN"),
+    "router": (
+        "spherebench.router_cli",
+        "Zenoh router with login and access control (across hosts)",
+    ),
+    "keygen": (
+        "spherebench.keygen",
+        "make a MAVLink v2 signing key file (mode 0600), or the rover's EEPROM image of one",
+    ),
+}
+BENCH_MODULES = (
+    "spherebench.bench_estimator",
+    "spherebench.bench_replay",
+    "spherebench.bench_soak",
+)
 
 
 def _progress_bar(total_s: float, enabled: bool):  # noqa: ANN202 - returns a callback or None
@@ -68,6 +101,8 @@ def run_and_report(result_args: argparse.Namespace) -> RunResult:
         sc = replace(sc, duration=result_args.duration)
     progress, close = _progress_bar(sc.duration, not result_args.json)
     try:
+        from sim.runner import run_scenario
+
         result = run_scenario(sc, progress=progress)
     finally:
         close()
@@ -172,7 +207,8 @@ def cmd_bench_link(args: argparse.Namespace) -> int:
 
 
 def cmd_record_tlog(args: argparse.Namespace) -> int:
-    """``spherebench record-tlog``: a closed-loop scenario's downlink as a .tlog, in lockstep."""
+    """``spherebench record-tlog``: a closed-loop scenario's mission log (what the ground
+    station sent and received) as a .tlog, in lockstep."""
     from spherebench.record_tlog import DEFAULT_START_UNIX_S, record_tlog_file
 
     sc = load_scenario(args.scenario)
@@ -249,8 +285,10 @@ def cmd_energy(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``spherebench``."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``spherebench``: every command in full (``command`` None), or
+    ``command``'s in full and the others as their name and help only (any other string, ""
+    for the top level alone: what ``main`` builds, so only the modules it runs are imported)."""
     p = argparse.ArgumentParser(
         prog="spherebench", description="Bench and twin for the spherical rover."
     )
@@ -288,7 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--plot", metavar="DIR", help="write speed_steps.png and circle.png here")
     t.set_defaults(func=cmd_targets)
 
-    r = sub.add_parser("record-tlog", help="record a closed-loop scenario's downlink as .tlog")
+    r = sub.add_parser(
+        "record-tlog", help="record a closed-loop scenario's mission log (both ways) as .tlog"
+    )
     r.add_argument("--scenario", required=True, help="scenario TOML file or built-in name")
     r.add_argument("--out", required=True, metavar="FILE.tlog", help="the log to write")
     r.add_argument("--duration", type=float, help="override the scenario's duration (s)")
@@ -306,17 +346,17 @@ def build_parser() -> argparse.ArgumentParser:
     bs = bsub.add_parser("sim", help="twin speed against bare mj_step on the same model")
     bs.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
     bs.add_argument("--repeats", type=int, default=3, help="runs per measurement (best is kept)")
-    bs.add_argument("--json", action="store_true")
+    bs.add_argument("--json", action="store_true", help="print the report as JSON")
     bs.set_defaults(func=cmd_bench)
     bl = bsub.add_parser("link", help="default telemetry against each NRF24 air rate")
     bl.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     bl.add_argument("--seed", type=int, default=1, help="loss seed (default 1)")
-    bl.add_argument("--json", action="store_true")
+    bl.add_argument("--json", action="store_true", help="print the report as JSON")
     bl.set_defaults(func=cmd_bench_link)
     bb = bsub.add_parser("bridge", help="command latency and frames/s through the Zenoh bridge")
     bb.add_argument("--seconds", type=float, default=3.0, help="length of the throughput run")
     bb.add_argument("--commands", type=int, default=300, help="commands timed for latency")
-    bb.add_argument("--json", action="store_true")
+    bb.add_argument("--json", action="store_true", help="print the report as JSON")
     bb.set_defaults(func=cmd_bench_bridge)
     bbat = bsub.add_parser("battery", help="battery estimator against the twin on a mission")
     bbat.add_argument(
@@ -325,56 +365,54 @@ def build_parser() -> argparse.ArgumentParser:
     bbat.add_argument(
         "--calibration", help="divider calibration TOML (default: simulate the voltmeter reading)"
     )
-    bbat.add_argument("--json", action="store_true")
+    bbat.add_argument("--json", action="store_true", help="print the report as JSON")
     bbat.set_defaults(func=cmd_bench_battery)
-    from spherebench.bench_estimator import add_parsers as add_bench_estimator
+    if command in (None, "bench"):
+        for name in BENCH_MODULES:
+            import_module(name).add_parsers(bsub)
 
-    add_bench_estimator(bsub)
-    from spherebench.bench_replay import add_parsers as add_bench_replay
-
-    add_bench_replay(bsub)
-    from spherebench.bench_soak import add_parsers as add_bench_soak
-
-    add_bench_soak(bsub)
-
-    from spherebench.live import add_parsers
-
-    add_parsers(sub)
-    from spherebench.gcs_cli import add_parsers as add_gcs_parsers
-
-    add_gcs_parsers(sub)
-    from spherebench import mission_cli
-
-    mission_cli.add_parsers(sub)
-    from spherebench import hil_cli
-
-    hil_cli.add_parsers(sub)
-    from spherebench import router_cli
-
-    router_cli.add_parsers(sub)
-    from spherebench import keygen
-
-    keygen.add_parsers(sub)
+    wanted = {m for n, (m, _) in MODULE_COMMANDS.items() if command is None or n == command}
+    for module in dict.fromkeys(m for m, _ in MODULE_COMMANDS.values()):  # in order, once
+        if module in wanted:
+            import_module(module).add_parsers(sub)
+    for name, (_, help_) in MODULE_COMMANDS.items():
+        if name not in sub.choices:
+            sub.add_parser(name, help=help_)  # a stub: its module is imported when it runs
     return p
+
+
+def _first_command(argv: list[str]) -> str:
+    """The subcommand named in ``argv`` ("" when none is: then only the top level is built)."""
+    return next((a for a in argv if not a.startswith("-")), "")
+
+
+def _is_error(exc: BaseException, module: str, name: str) -> bool:
+    """Whether ``exc`` is ``module.name``, without importing ``module`` (not imported: the
+    command never ran its code, so it cannot be one of its errors)."""
+    m = sys.modules.get(module)
+    return m is not None and isinstance(exc, getattr(m, name))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spherebench`` console script; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_first_command(argv)).parse_args(argv)
     try:
         return args.func(args)
     except ScenarioError as exc:
         print(f"spherebench: error: {exc}", file=sys.stderr)
         return 2
-    except FirmwareError as exc:
-        print(f"spherebench: firmware: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:
-        print(f"spherebench: simulation failed: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print("spherebench: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if _is_error(exc, "sim.firmware", "FirmwareError"):
+            print(f"spherebench: firmware: {exc}", file=sys.stderr)
+            return 2
+        if _is_error(exc, "sim.runner", "SimulationError"):
+            print(f"spherebench: simulation failed: {exc}", file=sys.stderr)
+            return 1
+        raise
 
 
 if __name__ == "__main__":

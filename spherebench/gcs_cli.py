@@ -21,11 +21,12 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bridge.session import BRIDGE_DEFAULT_LISTEN, SessionError, open_session
-from groundstation.station import Event, GroundStation, StationParts
-from spherebench.output import finite_json
+
+if TYPE_CHECKING:  # the station (and the dialect it decodes) loads when a command runs
+    from groundstation.station import Event, GroundStation
 
 MISSIONS_DIR = Path("missions")
 """Where missions are logged unless --log says otherwise."""
@@ -69,6 +70,8 @@ def open_station(
     from groundstation.rerun_view import open_view, recording_id_for
 
     view = open_view(args.viewer, args.save, recording_id=recording_id_for(rover, started_unix))
+    from groundstation.station import GroundStation, StationParts
+
     parts = StationParts(
         view=view,
         log=log,
@@ -308,6 +311,8 @@ class _replay_progress:  # noqa: N801 - used like a function
 
 def _report(summary: dict, as_json: bool) -> None:
     if as_json:
+        from spherebench.output import finite_json
+
         print(json.dumps(finite_json(summary), indent=2))
         return
     print("\n".join(format_summary(summary)))
@@ -353,7 +358,7 @@ def format_summary(s: dict) -> list[str]:
 def add_parsers(sub: Any) -> None:
     """The ``gcs`` and ``replay`` subcommands, added to ``spherebench``'s subparsers."""
     from groundstation.mavlink_out import add_mavlink_out_argument
-    from groundstation.rerun_blueprint import MODES
+    from groundstation.rerun_modes import MODES
     from spherebench.live import add_zenoh_arguments
 
     views = [m for m in MODES if m != "memory"]

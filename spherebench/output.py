@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from sim.runner import TRACE_COLUMNS, RunResult
+if TYPE_CHECKING:
+    from sim.runner import RunResult
 
 
 def write_trace_csv(result: RunResult, path: Path) -> None:
     """Write the trace as CSV, one row per trace sample: the ground truth (TRACE_COLUMNS), then
     the firmware's own view (fw_* columns) when it flew the run."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    from sim.runner import TRACE_COLUMNS  # the twin only when a trace is written
+
     names = [*TRACE_COLUMNS, *(k for k in result.trace if k not in TRACE_COLUMNS)]
     cols = [result.trace[c] for c in names]
     with path.open("w", newline="", encoding="utf-8") as f:
@@ -83,7 +86,7 @@ def write_plot_png(result: RunResult, path: Path) -> None:
 
 def finite_json(value: object) -> object:
     """Replace non-finite floats so the JSON summary stays valid JSON."""
-    if isinstance(value, float) and not np.isfinite(value):
+    if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
         return {k: finite_json(v) for k, v in value.items()}
