@@ -1,9 +1,9 @@
 """The live processes over Zenoh: ``spherebench twin`` and ``spherebench bridge``.
 
-    spherebench twin --rover R [--scenario NAME|FILE] [--rate 1.0] [--duration S]
+    spherebench twin --rover R [--scenario NAME|FILE] [--rate 1.0] [--duration S] [--quiet]
                      [--listen EP]... [--connect EP]... [--multicast-scouting]
                      [--mode peer|client] [--user NAME --password-file FILE]
-    spherebench bridge --rover R --endpoint twin [--listen EP]... [--connect EP]...
+    spherebench bridge --rover R --endpoint twin [--quiet] [--listen EP]... [--connect EP]...
                      [--multicast-scouting] [--mode peer|client]
                      [--user NAME --password-file FILE]
 
@@ -14,7 +14,10 @@ Both are Zenoh peers with explicit endpoints and multicast scouting off unless a
 default the twin listens on tcp/127.0.0.1:7447 and the bridge listens on tcp/127.0.0.1:7448
 (for ground stations) and connects to the twin's. Across hosts both are clients of a router
 (``--mode client``, bridge.router) and log in with ``--user`` / ``--password-file``. Both
-print their Zenoh endpoints at start and stop cleanly, exit 0, on SIGINT or SIGTERM. A bad
+print their Zenoh endpoints at start, then a line on every change (bridge.status_report: a
+ground station joined or left, the peer answering or silent, the endpoint switched, garbage
+dropped) and the frames/s each way every 10 s unless ``--quiet``, and stop cleanly, exit 0, on
+SIGINT or SIGTERM. A bad
 endpoint string, a port in use, a bad scenario or a missing password file is one line on
 stderr and exit 2.
 """
@@ -23,9 +26,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import queue
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -215,7 +220,10 @@ def _twin(args: argparse.Namespace, stop: threading.Event) -> int:
             f"time, {link}; zenoh peer {session.zid()} {options.describe()}",
             flush=True,
         )
+        report_stop = threading.Event()
+        _report_twin(twin, report_stop, args.quiet)
         summary = twin.run()
+        report_stop.set()
         print(
             f"spherebench twin: stopped after {summary['sim_seconds']:.1f} s simulated in "
             f"{summary['wall_seconds']:.1f} s (max lag {1000 * summary['max_lag_s']:.0f} ms)",
@@ -236,6 +244,7 @@ def cmd_bridge(args: argparse.Namespace) -> int:
 
 def _bridge(args: argparse.Namespace, stop: threading.Event) -> int:
     from bridge.core import Bridge
+    from bridge.status_report import BridgeReport
 
     try:
         rover = check_rover(args.rover)
@@ -257,8 +266,22 @@ def _bridge(args: argparse.Namespace, stop: threading.Event) -> int:
             f"{session.zid()} {options.describe()}",
             flush=True,
         )
+        statuses: queue.SimpleQueue[dict] = queue.SimpleQueue()
+
+        def on_status(sample: Any) -> None:
+            try:
+                statuses.put(json.loads(sample.payload.to_string()))
+            except ValueError:
+                pass
+
+        sub = None if args.quiet else session.declare_subscriber(bridge.keys.status, on_status)
+        report = BridgeReport()
         while not stop.wait(0.2):
-            pass
+            while not statuses.empty():
+                for line in report.feed(statuses.get_nowait(), time.monotonic()):
+                    print(f"spherebench bridge: {line}", flush=True)
+        if sub is not None:
+            sub.undeclare()
         bridge.stop()
         print("spherebench bridge: stopped", flush=True)
         return 0
@@ -291,6 +314,31 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, listen: str, connect: str) -
     )
 
 
+QUIET_HELP = (
+    "print only the start and stop lines (not a line on every change: ground station joined or "
+    "left, peer answering or silent, endpoint switched, garbage; nor the frames/s every 10 s)"
+)
+
+
+def _report_twin(twin: LiveTwin, stop: threading.Event, quiet: bool) -> threading.Thread | None:
+    """A thread printing the twin's report lines (bridge.status_report) until ``stop``."""
+    if quiet:
+        return None
+    from bridge.status_report import TwinReport
+
+    report = TwinReport()
+
+    def loop() -> None:
+        while not stop.wait(0.5):
+            link = twin.link
+            for line in report.feed(link.samples_up, link.bytes_down, time.monotonic()):
+                print(f"spherebench twin: {line}", flush=True)
+
+    th = threading.Thread(target=loop, name="twin-report", daemon=True)
+    th.start()
+    return th
+
+
 def add_parsers(sub: Any) -> None:
     """The ``twin`` and ``bridge`` subcommands, added to ``spherebench``'s subparsers."""
     t = sub.add_parser("twin", help="the live twin over Zenoh, paced to the wall clock")
@@ -301,11 +349,13 @@ def add_parsers(sub: Any) -> None:
     )  # fmt: skip
     t.add_argument("--rate", type=float, default=1.0, help="x real time (default 1)")
     t.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    t.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     add_zenoh_arguments(t, TWIN_DEFAULT_LISTEN, "nothing")
     t.set_defaults(func=cmd_twin)
 
     b = sub.add_parser("bridge", help="route the ground station's Zenoh keys to an endpoint")
     b.add_argument("--rover", required=True, help="rover name (the <rover> of the Zenoh keys)")
     b.add_argument("--endpoint", required=True, help=f"one of {ACCEPTED_FORMS}")
+    b.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     add_zenoh_arguments(b, BRIDGE_DEFAULT_LISTEN, TWIN_DEFAULT_LISTEN)
     b.set_defaults(func=cmd_bridge)

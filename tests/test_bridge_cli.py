@@ -97,9 +97,13 @@ def test_twin_and_bridge_processes_route_survive_a_killed_twin_and_stop_cleanly(
     rc, took, rest = stop(bridge, signal.SIGINT)
     assert (rc, took < 2.0) == (0, True), (rc, took, rest)
     assert "stopped" in rest and "Traceback" not in rest
+    # it said what happened, as it happened
+    for said in ("ground station joined", "twin is silent", "twin is answering"):
+        assert f"spherebench bridge: {said}" in rest, rest
     rc, took, rest = stop(twin, signal.SIGTERM)
     assert (rc, took < 2.0) == (0, True), (rc, took, rest)
     assert "stopped after" in rest and "Traceback" not in rest
+    assert "spherebench twin: commands arriving" in rest, rest
 
 
 def test_a_port_in_use_is_one_line_and_exit_2(procs):
