@@ -371,4 +371,33 @@ def open_view(
     print(decision.line, file=stream)
     if view.url:
         print(f"rerun: web viewer at {view.url}", file=stream)
+        hint = ssh_tunnel_hint(view.url)
+        if hint:
+            print(hint, file=stream)
+    if decision.save_path is not None and decision.live in ("web", "none"):
+        print(
+            f"rerun: afterwards, on a machine with a display: rerun {decision.save_path}",
+            file=stream,
+        )
     return view
+
+
+def ssh_tunnel_hint(url: str, user_host: str | None = None) -> str | None:
+    """One line: how to reach the web viewer at ``url`` (both its ports, the page's and the
+    gRPC proxy's, on 127.0.0.1 here) from another machine over SSH; None if ``url`` names no
+    ports. ``user_host`` defaults to this user at this host."""
+    import getpass
+    import socket
+    from urllib.parse import parse_qs, urlparse
+
+    page = urlparse(url)
+    inner = parse_qs(page.query).get("url", [""])[0].replace("rerun+http", "http", 1)
+    grpc = urlparse(inner).port if inner else None
+    if page.port is None or grpc is None:
+        return None
+    if user_host is None:
+        user_host = f"{getpass.getuser()}@{socket.gethostname()}"
+    return (
+        f"rerun: from a laptop: ssh -N -L {page.port}:127.0.0.1:{page.port} "
+        f"-L {grpc}:127.0.0.1:{grpc} {user_host}, then open the URL above there"
+    )

@@ -261,6 +261,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     path = Path(args.tlog)
     replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view
+    if args.fast and args.viewer in ("auto", "web"):
+        # --fast is over in moments: a web server would be gone before anyone opened it
+        where = f"; open {args.save} with: rerun {args.save}" if args.save else ""
+        print(f"replay: --fast: no live viewer (it would quit at once){where}", file=sys.stderr)
+        args.viewer = "none"
     started = time.time()
     station = open_station(args, "replay", started, with_session=True)
     progress = _replay_progress(not args.json)

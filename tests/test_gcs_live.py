@@ -215,3 +215,26 @@ def test_the_missions_rerun_recording_holds_the_plots_the_station_showed(mission
     heard_s = MissionLog.open(tmp / "m.tlog").duration_s
     assert counts["/plots/speed/speed_mps"] == pytest.approx(10 * heard_s, rel=0.15)
     assert any(p.startswith("/world/rover") for p in counts)
+
+
+def test_a_fast_replay_never_starts_a_web_server_only_to_quit(mission, capsys, monkeypatch):
+    tmp, _, _ = mission
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    capsys.readouterr()
+    rrd = tmp / "fast.rrd"
+    code = main(["replay", str(tmp / "m.tlog"), "--fast", "--save", str(rrd), "--json"])
+    err = capsys.readouterr().err
+    assert code == 0 and rrd.exists()
+    assert "no live viewer" in err and f"rerun {rrd}" in err
+    assert "serving the web viewer" not in err and "web viewer at" not in err
+
+
+def test_the_web_viewer_line_says_how_to_reach_it_over_ssh():
+    from groundstation.rerun_blueprint import web_viewer_url
+    from groundstation.rerun_view import ssh_tunnel_hint
+
+    hint = ssh_tunnel_hint(web_viewer_url(9090, 9876), "op@bench")
+    assert hint is not None
+    assert "ssh -N -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 op@bench" in hint
+    assert ssh_tunnel_hint("http://127.0.0.1/") is None
