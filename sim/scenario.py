@@ -70,6 +70,16 @@ _KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     ),
 }
 
+TERRAIN_KEYS: dict[str, set[str]] = {
+    "flat": set(),
+    "slope": {"slope_deg"},
+    "grid": {"amplitude", "size"},
+    "step": {"height", "gap"},
+    "ramp": {"slope_deg", "ramp_start", "ramp_length", "plateau_length", "ramp_width",
+             "crest_radius"},
+}  # fmt: skip
+"""The [terrain] keys each kind uses; another one is an error (it would be silently ignored)."""
+
 # section -> key -> kind; "" is the top level
 _SCHEMA: dict[str, dict[str, str]] = {
     "": {"duration": "float", "seed": "int", "name": "str", "description": "str"},
@@ -196,6 +206,14 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
         src,
         "[terrain] kind",
         f"must be one of {', '.join(TERRAINS)}, got {ter.kind!r}",
+    )
+    stray = sorted(set(t["terrain"]) - {"kind"} - TERRAIN_KEYS.get(ter.kind, set()))
+    _require(
+        not stray,
+        src,
+        f"[terrain] {', '.join(stray)}",
+        f"does not apply to kind {ter.kind!r} (its keys: "
+        f"{', '.join(sorted(TERRAIN_KEYS.get(ter.kind, set()))) or 'none'})",
     )
     _require(
         -30.0 <= ter.slope_deg <= 30.0,

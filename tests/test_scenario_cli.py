@@ -75,6 +75,11 @@ def _write(tmp_path, text: str):
         (CLOSED + "[radio]\nloss = 0.9\nmean_burst = 4.0\n", "[radio] loss"),
         (CLOSED + "[radio]\nard_us = 300.0\n", "[radio] ard_us"),
         (CLOSED + "[radio]\narc = 16\n", "[radio] arc"),
+        # a key of another terrain kind would be ignored: refused, naming the kind's own keys
+        (
+            GOOD.replace('kind = "flat"', 'kind = "slope"\nslope_deg = 5.0\nheight = 0.1'),
+            "[terrain] height does not apply to kind 'slope' (its keys: slope_deg)",
+        ),
     ],
 )
 def test_bad_scenario_gets_one_line_naming_the_field_and_exit_2(tmp_path, capsys, text, field):
