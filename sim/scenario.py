@@ -287,6 +287,19 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
             "[drive] reference",
             "speeds must be within +-5 m/s and lateral angles within +-60 deg",
         )
+    if drive.mode == "closed-loop":
+        from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS  # one source: the link's
+
+        full = MANUAL_SPEED_FULL_SCALE_MPS
+
+        for i, (t_row, v, _) in enumerate(drive.reference):
+            _require(
+                abs(v) <= full,
+                src,
+                f"[drive] reference at t = {t_row:g} s (row {i + 1})",
+                f"asks {v:g} m/s, beyond MANUAL_CONTROL's +-{full:g} m/s (the joystick's full "
+                "scale the ground station sends it at)",
+            )
     _require(
         0.0 < drive.command_period <= 1.0,
         src,

@@ -69,6 +69,11 @@ def _write(tmp_path, text: str):
         (CLOSED.replace("[drive]", "[drive]\nlink_down = [[3.0, 2.0]]"), "[drive] link_down"),
         (CLOSED.replace("[drive]", "[drive]\ncommand_period = 0"), "[drive] command_period"),
         (CLOSED.replace("[[0.0, 0.0, 0.0]]", "[[0.0, 9.0, 0.0]]"), "[drive] reference"),
+        # within the first check's +-5 m/s, beyond what MANUAL_CONTROL carries: file and row
+        (
+            CLOSED.replace("[[0.0, 0.0, 0.0]]", "[[0.0, 0.0, 0.0], [0.5, 4.0, 0.0]]"),
+            "[drive] reference at t = 0.5 s (row 2) asks 4 m/s",
+        ),
         (CLOSED + "[initial]\nrelease_s = 5.0\n", "[initial] release_s"),
         (CLOSED + '[radio]\nmodel = "wifi"\n', "[radio] model"),
         (CLOSED + "[radio]\nair_rate = 500000\n", "[radio] air_rate"),
