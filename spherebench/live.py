@@ -221,9 +221,11 @@ def _twin(args: argparse.Namespace, stop: threading.Event) -> int:
             flush=True,
         )
         report_stop = threading.Event()
-        _report_twin(twin, report_stop, args.quiet)
+        reporter = _report_twin(twin, report_stop, args.quiet)
         summary = twin.run()
         report_stop.set()
+        if reporter is not None:
+            reporter.join(2.0)
         print(
             f"spherebench twin: stopped after {summary['sim_seconds']:.1f} s simulated in "
             f"{summary['wall_seconds']:.1f} s (max lag {1000 * summary['max_lag_s']:.0f} ms)",
@@ -276,7 +278,9 @@ def _bridge(args: argparse.Namespace, stop: threading.Event) -> int:
 
         sub = None if args.quiet else session.declare_subscriber(bridge.keys.status, on_status)
         report = BridgeReport()
-        while not stop.wait(0.2):
+        done = False
+        while not done:
+            done = stop.wait(0.2)  # once more after the stop: the statuses still queued
             while not statuses.empty():
                 for line in report.feed(statuses.get_nowait(), time.monotonic()):
                     print(f"spherebench bridge: {line}", flush=True)
@@ -329,7 +333,9 @@ def _report_twin(twin: LiveTwin, stop: threading.Event, quiet: bool) -> threadin
     report = TwinReport()
 
     def loop() -> None:
-        while not stop.wait(0.5):
+        done = False
+        while not done:
+            done = stop.wait(0.5)  # once more after the stop: what came in its last moments
             link = twin.link
             for line in report.feed(link.samples_up, link.bytes_down, time.monotonic()):
                 print(f"spherebench twin: {line}", flush=True)
