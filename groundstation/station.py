@@ -44,11 +44,13 @@ class Log(Protocol):
 
 @dataclass
 class Event:
-    """Something the operator must see: ground time (s), level ("info" | "warn" | "error")."""
+    """Something the operator must see: ground time (s, monotonic), level ("info" | "warn" |
+    "error"), and the rover's own time (s since its boot, the latest sample's) when known."""
 
     t: float
     level: str
     text: str
+    rover_time_s: float | None = None
 
 
 @dataclass
@@ -74,6 +76,14 @@ class EstimatorScore:
     def max_deg(self) -> float | None:
         """Largest error, deg (None before any sample)."""
         return math.degrees(self.max_abs) if self.n else None
+
+
+def _utc(wall_us: int) -> str:
+    """ISO 8601 UTC (ms) of a wall-clock time in µs since 1970."""
+    import datetime as dt
+
+    t = dt.datetime.fromtimestamp(wall_us / 1e6, tz=dt.UTC)
+    return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 @dataclass
@@ -263,7 +273,7 @@ class GroundStation:
 
     def event(self, t: float, level: str, text: str) -> None:
         """Record one event and pass it to the view and the terminal."""
-        ev = Event(t, level, text)
+        ev = Event(t, level, text, self.vehicle.time_s)
         self.events.append(ev)
         view = self.parts.view
         if view is not None and self.vehicle.time_s is not None:
@@ -316,7 +326,16 @@ class GroundStation:
                 "bad_crc": self.codec.bad_crc,
             },
             "failed_parts": dict(self.failed_parts),
-            "events": [{"t": e.t, "level": e.level, "text": e.text} for e in self.events],
+            "events": [
+                {
+                    "t": e.t,
+                    "utc": _utc(self.parts.wall_us(e.t)),
+                    "rover_time_s": e.rover_time_s,
+                    "level": e.level,
+                    "text": e.text,
+                }
+                for e in self.events
+            ],
         }
 
 

@@ -8,7 +8,7 @@ spherebench targets [--seed N] [--json] [--plot DIR]
 spherebench record-tlog --scenario NAME|FILE --out FILE.tlog [--duration S] [--start-unix S]
 spherebench bench bridge [--seconds S] [--json]
 spherebench energy [--json]
-spherebench bench battery [--scenario FILE.toml] [--calibration FILE.toml] [--json]
+spherebench bench battery [--scenario FILE.toml] [--battery-calibration FILE.toml] [--json]
 spherebench twin --rover R [--scenario NAME|FILE] [--rate X] [--listen EP] [--connect EP]
 spherebench bridge --rover R --endpoint twin | serial:PORT[@BAUD] | serial-raw:PORT[@BAUD]
                    | replay:FILE.tlog[@SPEED]
@@ -363,7 +363,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "--scenario", default="battery_mission_60min", help="closed-loop scenario file or name"
     )
     bbat.add_argument(
-        "--calibration", help="divider calibration TOML (default: simulate the voltmeter reading)"
+        "--battery-calibration",
+        "--calibration",  # the old name, kept
+        dest="calibration",
+        metavar="FILE.toml",
+        help="the pack voltage divider's calibration, as `gcs --battery-calibration` takes it "
+        "(default: simulate the voltmeter reading)",
     )
     bbat.add_argument("--json", action="store_true", help="print the report as JSON")
     bbat.set_defaults(func=cmd_bench_battery)

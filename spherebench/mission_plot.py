@@ -14,13 +14,17 @@ from groundstation.mission_log import MissionLog
 from groundstation.vehicle import VehicleState
 from protocol.codec import ROVER_SYSTEM_ID, MavCodec
 
-COLUMNS = ("t", "x", "y", "speed", "speed_ref", "lateral", "lateral_ref", "pack_v", "i1", "i2")
+COLUMNS = (
+    "t", "x", "y", "speed", "speed_ref", "lateral", "lateral_ref", "pack_v", "i1", "i2",
+    "lateral_joint",
+)  # fmt: skip
 
 
 def mission_series(log: MissionLog) -> dict[str, list[float]]:
     """Per SB_PENDULUM sample of the downlink: rover time (s), position (m), speed and its
-    reference (m/s), lateral angle and its reference (deg), pack voltage (V), motor current
-    setpoints (A); NaN where a value has not arrived yet."""
+    reference (m/s), the pendulum's world-frame lateral angle, the lateral joint's reference
+    and the joint itself (deg), pack voltage (V), motor current setpoints (A); NaN where a
+    value has not arrived yet."""
     state, codec = VehicleState(), MavCodec()
     out: dict[str, list[float]] = {k: [] for k in COLUMNS}
     nan = math.nan
@@ -37,6 +41,8 @@ def mission_series(log: MissionLog) -> dict[str, list[float]]:
                 _or_nan(state.speed_ref_mps), math.degrees(state.lateral_rad or 0.0),
                 math.degrees(state.lateral_ref_rad) if state.lateral_ref_rad is not None else nan,
                 _or_nan(state.pack_v), sp[0], sp[1],
+                math.degrees(state.lateral_joint_rad) if state.lateral_joint_rad is not None
+                else nan,
             )  # fmt: skip
             for k, v in zip(COLUMNS, row, strict=True):
                 out[k].append(float(v) if v is not None else nan)
@@ -72,18 +78,22 @@ def plot_mission(log_path: str | Path, png_path: str | Path, title: str = "") ->
     a.set(xlabel="rover time (s)", ylabel="speed (m/s)", title="speed")
     a.legend(loc="best")
     a = ax[1][0]
-    a.plot(s["t"], s["lateral_ref"], label="reference (joint)", color="tab:gray")
-    a.plot(s["t"], s["lateral"], label="pendulum lateral", color="tab:green")
-    a.set(xlabel="rover time (s)", ylabel="deg", title="lateral angle")
+    # like against like: the joint's reference against the joint (encoders); the pendulum's
+    # world-frame lean (what the slope and the turn add) beside them, dashed
+    a.plot(s["t"], s["lateral_ref"], label="joint reference", color="tab:gray")
+    a.plot(s["t"], s["lateral_joint"], label="joint (encoders)", color="tab:green")
+    a.plot(s["t"], s["lateral"], label="pendulum, world frame", color="tab:olive", ls="--", lw=0.8)
+    a.set(xlabel="rover time (s)", ylabel="deg", title="lateral")
     a.legend(loc="best")
     a = ax[1][1]
     a.plot(s["t"], s["i1"], label="motor 1 setpoint", color="tab:red", lw=0.8)
     a.plot(s["t"], s["i2"], label="motor 2 setpoint", color="tab:purple", lw=0.8)
     a.set(xlabel="rover time (s)", ylabel="A", title="motors and pack")
-    a.legend(loc="upper left")
     b = a.twinx()
-    b.plot(s["t"], s["pack_v"], color="black", lw=1.0, label="pack voltage")
+    b.plot(s["t"], s["pack_v"], color="black", lw=1.0, label="pack voltage (right)")
     b.set_ylabel("pack (V)")
+    lines = a.get_lines() + b.get_lines()
+    b.legend(lines, [ln.get_label() for ln in lines], loc="upper left", framealpha=0.9)  # on top
     fig.suptitle(title or f"mission {Path(log_path).name}")
     fig.tight_layout()
     png = Path(png_path)

@@ -145,7 +145,17 @@ def test_wrong_calibration_file_shows_in_the_soc_error(
     cal.write_text(format_calibration(wrong))
     scen = _short_toml(tmp_path)
     assert (
-        main(["bench", "battery", "--scenario", str(scen), "--calibration", str(cal), "--json"])
+        main(
+            [
+                "bench",
+                "battery",
+                "--scenario",
+                str(scen),
+                "--battery-calibration",
+                str(cal),
+                "--json",
+            ]
+        )
         == 1
     )
     r = json.loads(capsys.readouterr().out)

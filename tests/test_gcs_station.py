@@ -112,3 +112,15 @@ def test_the_status_line_labels_what_is_commanded_apart_from_what_is_measured():
     assert line.startswith("cmd +0.40 m/s steer -6 deg dead-man ON | link connected")
     assert "endpoint twin" in line and "| meas " in line and "pendulum fwd" in line
     assert "SoC" in line
+
+
+def test_events_carry_utc_and_the_rovers_own_time_beside_the_ground_clock():
+    wall0 = 1_767_225_600.0  # 2026-01-01T00:00:00Z
+    st = GroundStation(GcsSession(), StationParts(wall_us=lambda now: round((wall0 + now) * 1e6)))
+    _play(st)
+    ev = st.summary()["events"]
+    assert ev and all(
+        e["utc"].startswith("2026-01-01T00:00:") and e["utc"].endswith("Z") for e in ev
+    )
+    timed = [e for e in ev if e["rover_time_s"] is not None]
+    assert timed and all(0.0 <= e["rover_time_s"] < 60.0 for e in timed)
