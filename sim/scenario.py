@@ -7,6 +7,7 @@ the field and says what would be accepted.
 
 from __future__ import annotations
 
+import contextvars
 import itertools
 import math
 import tomllib
@@ -146,34 +147,63 @@ def _where(section: str, key: str) -> str:
     return f"[{section}] {key}" if section else key
 
 
+_ERRORS: contextvars.ContextVar[list[tuple[str, str]] | None] = contextvars.ContextVar(
+    "scenario_errors", default=None
+)
+"""While parse_scenario runs: the errors found so far, (where, message) (each check goes on
+past a failure, so one pass reports them all)."""
+
+
+def _fail(message: str, where: str = "") -> None:
+    """One error at ``where`` (the key): collected while parse_scenario runs (once per key: a
+    mistyped value is not also reported missing), raised at once otherwise."""
+    errors = _ERRORS.get()
+    if errors is None:
+        raise ScenarioError(message)
+    if not (where and any(w == where for w, _ in errors)):
+        errors.append((where, message))
+
+
+def _clean(*prefixes: str) -> bool:
+    """No error reported so far at a key starting with any of ``prefixes`` (a check that
+    depends on those keys would only repeat it)."""
+    errors = _ERRORS.get() or []
+    return not any(w.startswith(p) for w, _ in errors for p in prefixes)
+
+
 def _check_types(raw: Mapping[str, Any], src: str) -> dict[str, dict[str, Any]]:
+    """The tables by section, unknown keys and mistyped values left out (and reported)."""
     out: dict[str, dict[str, Any]] = {s: {} for s in _SCHEMA}
     for key, value in raw.items():
         if key in _SCHEMA and key and isinstance(value, dict):
             for sub, v in value.items():
                 if sub not in _SCHEMA[key]:
                     allowed = ", ".join(_SCHEMA[key])
-                    raise ScenarioError(f"{src}: unknown key [{key}] {sub} (allowed: {allowed})")
-                _check_value(key, sub, v, src)
-                out[key][sub] = v
+                    _fail(
+                        f"{src}: unknown key [{key}] {sub} (allowed: {allowed})", f"[{key}] {sub}"
+                    )
+                elif _check_value(key, sub, v, src):
+                    out[key][sub] = v
         elif key in _SCHEMA[""]:
-            _check_value("", key, value, src)
-            out[""][key] = value
+            if _check_value("", key, value, src):
+                out[""][key] = value
         else:
             allowed = ", ".join([*_SCHEMA[""], *(f"[{s}]" for s in _SCHEMA if s)])
-            raise ScenarioError(f"{src}: unknown key {key!r} (allowed: {allowed})")
+            _fail(f"{src}: unknown key {key!r} (allowed: {allowed})", key)
     return out
 
 
-def _check_value(section: str, key: str, value: Any, src: str) -> None:
+def _check_value(section: str, key: str, value: Any, src: str) -> bool:
     check, want = _KINDS[_SCHEMA[section][key]]
     if not check(value):
-        raise ScenarioError(f"{src}: {_where(section, key)} must be {want}, got {value!r}")
+        _fail(f"{src}: {_where(section, key)} must be {want}, got {value!r}", _where(section, key))
+        return False
+    return True
 
 
 def _require(cond: bool, src: str, where: str, what: str) -> None:
     if not cond:
-        raise ScenarioError(f"{src}: {where} {what}")
+        _fail(f"{src}: {where} {what}", where)
 
 
 def _rows(rows: list[list[float]], src: str, where: str) -> tuple[tuple[float, float, float], ...]:
@@ -189,7 +219,27 @@ def _rows(rows: list[list[float]], src: str, where: str) -> tuple[tuple[float, f
 
 
 def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
-    """Validate a parsed TOML mapping and build a ``Scenario``; ``src`` names it in errors."""
+    """Validate a parsed TOML mapping and build a ``Scenario``; ``src`` names it in errors.
+    Every error in the mapping is reported in one pass: ScenarioError's message has one line
+    per error, each naming its key (and row)."""
+    errors: list[str] = []
+    token = _ERRORS.set(errors)
+    try:
+        scenario = _parse_scenario(raw, src)
+    except ScenarioError as exc:  # raised directly: it cannot go on past this one
+        errors.append(("", str(exc)))
+    except (TypeError, ValueError, KeyError, ArithmeticError):
+        if not errors:
+            raise
+        # a later step tripped over a value already reported: the reports say it all
+    finally:
+        _ERRORS.reset(token)
+    if errors:
+        raise ScenarioError("\n".join(dict.fromkeys(m for _, m in errors)))
+    return scenario
+
+
+def _parse_scenario(raw: Mapping[str, Any], src: str) -> Scenario:
     t = _check_types(raw, src)
     top = t[""]
     _require(
@@ -294,7 +344,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
 
         for i, (t_row, v, _) in enumerate(drive.reference):
             _require(
-                abs(v) <= full,
+                abs(v) > 5 or abs(v) <= full,  # past 5 m/s: reported above already
                 src,
                 f"[drive] reference at t = {t_row:g} s (row {i + 1})",
                 f"asks {v:g} m/s, beyond MANUAL_CONTROL's +-{full:g} m/s (the joystick's full "
@@ -377,7 +427,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
             v is None or abs(v) <= 180, src, f"[initial] {name}", "must be within -180..180 deg"
         )
 
-    if mode == "closed-loop":
+    if mode == "closed-loop" and _clean("[physics]"):
         per = fw.tick / ph.tick
         _require(
             abs(per - round(per)) < 1e-9 and round(per) >= 1,
@@ -385,7 +435,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
             "[firmware] tick",
             f"must be a whole multiple of the twin tick {ph.tick} s, got {fw.tick}",
         )
-    if timed:
+    if timed and _clean("[firmware] tick"):
         _require(
             abs(ph.tick - ph.timestep) < 1e-12,
             src,
@@ -394,7 +444,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
             f"Mega's delays resolve to the twin tick), got {ph.tick}; leave it out",
         )
     _require(
-        0.0 <= ini.release_s <= top["duration"],
+        not _clean("duration") or 0.0 <= ini.release_s <= top["duration"],
         src,
         "[initial] release_s",
         f"must be within 0..duration s, got {ini.release_s}",
@@ -402,7 +452,8 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     period = float(t["trace"].get("period", Scenario.trace_period))
     per_tick = period / ph.tick
     _require(
-        round(per_tick) >= 1 and abs(per_tick - round(per_tick)) < 1e-9,
+        not _clean("[physics]", "[firmware] tick")
+        or (round(per_tick) >= 1 and abs(per_tick - round(per_tick)) < 1e-9),
         src,
         "[trace] period",
         f"must be a whole multiple of the tick {ph.tick} s, got {period}",
@@ -449,7 +500,7 @@ def _check_ramp(ter: Terrain, src: str) -> None:
     a = math.radians(ter.slope_deg)
     crest_run = ter.crest_radius * math.tan(a / 2.0) * math.cos(a)
     _require(
-        crest_run < ter.ramp_length,
+        not _clean("[terrain] ramp_length", "[terrain] slope_deg") or crest_run < ter.ramp_length,
         src,
         "[terrain] crest_radius",
         f"{ter.crest_radius} m rounds off more than the whole {ter.ramp_length} m incline "

@@ -405,7 +405,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except ScenarioError as exc:
-        print(f"spherebench: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():  # one line per error, all of them at once
+            print(f"spherebench: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("spherebench: interrupted", file=sys.stderr)

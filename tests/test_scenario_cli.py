@@ -261,3 +261,22 @@ def test_a_reference_the_firmware_would_refuse_is_refused_before_running(
     assert main(["sim", str(_write(tmp_path, text))]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "[drive] reference at t = 2 s" in err and field in err
+
+
+def test_every_error_in_a_file_is_reported_in_one_pass_one_line_each(tmp_path, capsys):
+    text = (
+        'duration = -1.0\n[terrain]\nkind = "slope"\nslope_deg = 50.0\nheight = 0.1\n'
+        '[drive]\nmode = "closed-loop"\nreference = [[0.0, 0.0, 0.0], [0.5, 4.0, 0.0]]\n'
+        "[radio]\narc = 16\n[physics]\nspeed = 3\n"
+    )
+    path = _write(tmp_path, text)
+    assert main(["sim", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    wanted = [
+        "duration must be > 0", "[terrain] height does not apply", "[terrain] slope_deg",
+        "[drive] reference at t = 0.5 s (row 2)", "[radio] arc", "unknown key [physics] speed",
+    ]  # fmt: skip
+    assert len(err) == len(wanted), err
+    for w in wanted:
+        assert sum(w in line for line in err) == 1, (w, err)
+    assert all(line.startswith(f"spherebench: error: {path}: ") for line in err)
