@@ -29,10 +29,10 @@ by the session on its own period; this only bounds its jitter)."""
 
 
 STATUS_PERIOD_S = 1.0
+"""Wall time between two status lines on the terminal."""
 EXIT_STOP_S = 6.0
 """How long a quitting ground station waits for the rover to stop and disarm, s (braking from
 2.5 m/s takes 1.5 s, then still_time_s at rest)."""
-"""Wall time between two status lines on the terminal."""
 
 
 def status_line(station: GroundStation, now: float, endpoint: str | None = None) -> str:

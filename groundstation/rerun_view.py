@@ -371,9 +371,9 @@ def open_view(
     print(decision.line, file=stream)
     if view.url:
         print(f"rerun: web viewer at {view.url}", file=stream)
-        hint = ssh_tunnel_hint(view.url)
-        if hint:
-            print(hint, file=stream)
+        v = view.viewer
+        if v is not None and v.web_port is not None:
+            print(ssh_tunnel_hint(v.web_port, v.grpc_port), file=stream)
     if decision.save_path is not None and decision.live in ("web", "none"):
         print(
             f"rerun: afterwards, on a machine with a display: rerun {decision.save_path}",
@@ -382,22 +382,16 @@ def open_view(
     return view
 
 
-def ssh_tunnel_hint(url: str, user_host: str | None = None) -> str | None:
-    """One line: how to reach the web viewer at ``url`` (both its ports, the page's and the
-    gRPC proxy's, on 127.0.0.1 here) from another machine over SSH; None if ``url`` names no
-    ports. ``user_host`` defaults to this user at this host."""
+def ssh_tunnel_hint(web_port: int, grpc_port: int, user_host: str | None = None) -> str:
+    """One line: how to reach the web viewer (its page on ``web_port`` and its gRPC proxy on
+    ``grpc_port``, both on 127.0.0.1 here) from another machine over SSH. ``user_host``
+    defaults to this user at this host."""
     import getpass
     import socket
-    from urllib.parse import parse_qs, urlparse
 
-    page = urlparse(url)
-    inner = parse_qs(page.query).get("url", [""])[0].replace("rerun+http", "http", 1)
-    grpc = urlparse(inner).port if inner else None
-    if page.port is None or grpc is None:
-        return None
     if user_host is None:
         user_host = f"{getpass.getuser()}@{socket.gethostname()}"
     return (
-        f"rerun: from a laptop: ssh -N -L {page.port}:127.0.0.1:{page.port} "
-        f"-L {grpc}:127.0.0.1:{grpc} {user_host}, then open the URL above there"
+        f"rerun: from a laptop: ssh -N -L {web_port}:127.0.0.1:{web_port} "
+        f"-L {grpc_port}:127.0.0.1:{grpc_port} {user_host}, then open the URL above there"
     )

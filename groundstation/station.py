@@ -108,10 +108,10 @@ class GroundStation:
         self.session = session
         self.parts = parts or StationParts()
         self.quit_requested = False
+        """True once the operator asked to quit (a confirmed q): the loop ends, then the exit
+        stop runs (groundstation.app.ZenohGroundStation.stop_rover)."""
         self.last_input: OperatorInput | None = None
         """The operator's last input sample (the status line shows what is commanded)."""
-        """True once the operator asked to quit (a confirmed q): the loop ends, then the exit
-        stop runs (groundstation.session.GcsSession.exit_stop)."""
         self.codec = MavCodec()
         self.vehicle = VehicleState()
         self.score = EstimatorScore()

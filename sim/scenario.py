@@ -222,7 +222,7 @@ def parse_scenario(raw: Mapping[str, Any], src: str = "scenario") -> Scenario:
     """Validate a parsed TOML mapping and build a ``Scenario``; ``src`` names it in errors.
     Every error in the mapping is reported in one pass: ScenarioError's message has one line
     per error, each naming its key (and row)."""
-    errors: list[str] = []
+    errors: list[tuple[str, str]] = []
     token = _ERRORS.set(errors)
     try:
         scenario = _parse_scenario(raw, src)

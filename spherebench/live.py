@@ -17,9 +17,8 @@ default the twin listens on tcp/127.0.0.1:7447 and the bridge listens on tcp/127
 print their Zenoh endpoints at start, then a line on every change (bridge.status_report: a
 ground station joined or left, the peer answering or silent, the endpoint switched, garbage
 dropped) and the frames/s each way every 10 s unless ``--quiet``, and stop cleanly, exit 0, on
-SIGINT or SIGTERM. A bad
-endpoint string, a port in use, a bad scenario or a missing password file is one line on
-stderr and exit 2.
+SIGINT or SIGTERM. A bad endpoint string, a port in use, a bad scenario or a missing password
+file is one line on stderr and exit 2.
 """
 
 from __future__ import annotations

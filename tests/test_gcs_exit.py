@@ -11,8 +11,6 @@ import json
 import signal
 import threading
 
-import pytest
-
 from groundstation.keyboard import QUIT_CONFIRM_S, KeyboardState
 from sim.scenario import load_scenario
 from spherebench.cli import main
@@ -75,8 +73,7 @@ def test_quit_needs_a_second_q_within_the_confirmation_time():
     assert k.apply(["quit"], now_s=20.0 + 1.6 * QUIT_CONFIRM_S).quit
 
 
-@pytest.mark.parametrize("key", ["quit"])
-def test_quit_does_not_touch_the_references(key):
+def test_quit_does_not_touch_the_references():
     k = KeyboardState(speed_mps=0.5, lateral_deg=4.0, enable=True)
-    out = k.apply([key, key], now_s=1.0)
+    out = k.apply(["quit", "quit"], now_s=1.0)
     assert out.quit and out.enable and out.speed_mps == 0.5  # the exit stop does the stopping

@@ -231,10 +231,7 @@ def test_a_fast_replay_never_starts_a_web_server_only_to_quit(mission, capsys, m
 
 
 def test_the_web_viewer_line_says_how_to_reach_it_over_ssh():
-    from groundstation.rerun_blueprint import web_viewer_url
     from groundstation.rerun_view import ssh_tunnel_hint
 
-    hint = ssh_tunnel_hint(web_viewer_url(9090, 9876), "op@bench")
-    assert hint is not None
+    hint = ssh_tunnel_hint(9090, 9876, "op@bench")
     assert "ssh -N -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 op@bench" in hint
-    assert ssh_tunnel_hint("http://127.0.0.1/") is None
