@@ -41,7 +41,7 @@ from bridge.endpoint import (
     parse_endpoint,
 )
 from bridge.frames import FrameFilter
-from bridge.session import PREFIX, Keys, undeclare_all
+from bus.session import PREFIX, Keys, undeclare_all
 
 STATUS_PERIOD_S = 1.0
 """Seconds between status publications when nothing changes."""

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bridge.session import (
+from bus.session import (
     LEASE_MS,
     ROUTER_DEFAULT_LISTEN,
     check_endpoint,

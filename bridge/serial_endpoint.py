@@ -28,7 +28,8 @@ from dataclasses import asdict
 from typing import Any, ClassVar
 
 from bridge.endpoint import Endpoint, EndpointContext, EndpointError, EndpointSpec
-from bridge.gateway_framing import (
+from protocol.codec import MavCodec, dialect
+from protocol.gateway_framing import (
     MAX_PAYLOAD,
     FrameDecoder,
     FrameEncoder,
@@ -36,7 +37,6 @@ from bridge.gateway_framing import (
     PayloadFrame,
     StatusFrame,
 )
-from protocol.codec import MavCodec, dialect
 from protocol.nrf24 import UINT8_UNKNOWN, RadioStatus
 
 ALIVE_S = 1.0

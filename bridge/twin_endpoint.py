@@ -16,7 +16,7 @@ import threading
 from typing import Any
 
 from bridge.endpoint import Endpoint, EndpointContext, EndpointError, EndpointSpec
-from bridge.session import Keys, undeclare_all
+from bus.session import Keys, undeclare_all
 
 
 class TwinEndpoint(Endpoint):

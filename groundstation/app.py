@@ -1,7 +1,7 @@
 """The ground station on Zenoh: the thin edge between the bridge's keys and
 ``groundstation.station.GroundStation``.
 
-Keys of rover R (bridge.session.Keys): frames out on ``gcs/tx`` (one sample per step's
+Keys of rover R (bus.session.Keys): frames out on ``gcs/tx`` (one sample per step's
 frames), frames in on ``gcs/rx``; ``bridge/status`` tells it which endpoint the bridge routes
 to (a switch becomes an event); ``twin/truth`` (only a twin sends it) lets it score its own
 pendulum estimate. Zenoh delivers in its own threads; the callbacks only queue, and one loop
@@ -19,8 +19,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from bridge.session import Keys, undeclare_all
-from bridge.twin_link import parse_truth
+from bus.session import Keys, undeclare_all
+from bus.truth import parse_truth
 from groundstation.station import GroundStation
 
 LOOP_PERIOD_S = 0.01

@@ -1,7 +1,7 @@
 """The ground station's core: one object that turns downlink bytes into state, estimates,
 telemetry and log records, and operator input into uplink bytes.
 
-No sockets and no wall clock: the caller (groundstation.app over Zenoh, groundstation.replay
+No sockets and no wall clock: the caller (groundstation.app over Zenoh, spherebench.replay
 from a log) passes the bytes and ``now`` (ground time, s, monotonic). Everything it holds is
 optional except the session: a replay has no input, a test may have no view or log.
 
@@ -35,7 +35,7 @@ DISPLAY_PERIOD_S = 0.1
 
 
 class Log(Protocol):
-    """Where every frame goes (groundstation.mission_log.MissionLogWriter)."""
+    """Where every frame goes (protocol.mission_log.MissionLogWriter)."""
 
     def write(self, t_us: int, frame: bytes) -> None:
         """One frame received or sent at ``t_us`` (µs since 1970)."""
@@ -92,7 +92,7 @@ class StationParts:
 
     input: Any = None  # groundstation.operator_input.InputSource
     view: Any = None  # groundstation.rerun_view view
-    log: Any = None  # groundstation.mission_log.MissionLogWriter
+    log: Any = None  # protocol.mission_log.MissionLogWriter
     forward: Any = None  # groundstation.mavlink_out.MavlinkOut
     pendulum: Any = None  # estimator.pendulum filter (on_message / estimate)
     battery: Any = None  # estimator.battery.BatteryEstimator
@@ -175,7 +175,7 @@ class GroundStation:
                 self.event(est.t, "warn" if on else "info", f"battery {level} warning {state}")
 
     def on_truth(self, truth: dict[str, float]) -> None:
-        """A twin/truth sample (bridge.twin_link.parse_truth): scores the pendulum filter's
+        """A twin/truth sample (bus.truth.parse_truth): scores the pendulum filter's
         estimate at the truth's time (forward and lateral errors both count)."""
         self.truth_samples += 1
         f = self.parts.pendulum

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from bridge.session import free_loopback_ports
+from bus.session import free_loopback_ports
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.nrf24 import AIR_RATES_BPS, LinkConfig
 from protocol.telemetry import frames_per_s
@@ -114,8 +114,8 @@ class TwinPeer:
     def __init__(self, session: Any) -> None:
         import zenoh
 
-        from bridge.gateway_emulator import FirmwareRover
-        from bridge.session import Keys
+        from bus.session import Keys
+        from sim.gateway_emulator import FirmwareRover
 
         self.keys = Keys(ROVER)
         self.rover = FirmwareRover()
@@ -181,7 +181,7 @@ class GroundStation:
     """gcs/tx and gcs/rx: sends commands, times their acks, counts frames."""
 
     def __init__(self, session: Any) -> None:
-        from bridge.session import Keys
+        from bus.session import Keys
 
         keys = Keys(ROVER)
         self.codec = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
@@ -272,7 +272,7 @@ def _throughput(
 
 def bench_bridge(seconds: float = 3.0, commands: int = 300) -> dict[str, Any]:
     """Run both measurements; the report (JSON-ready) with printable ``lines``."""
-    from bridge.session import ZenohOptions, open_session
+    from bus.session import ZenohOptions, open_session
 
     p_bridge, p_twin = free_loopback_ports(2)
     bridge_ep, twin_ep = f"tcp/127.0.0.1:{p_bridge}", f"tcp/127.0.0.1:{p_twin}"
@@ -367,7 +367,7 @@ def _report(
 def _serve(listen: str, connect: str) -> int:
     """The bridge process: a Bridge on the twin endpoint until stdin closes or SIGTERM."""
     from bridge.core import Bridge
-    from bridge.session import ZenohOptions, open_session
+    from bus.session import ZenohOptions, open_session
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -136,9 +136,9 @@ def _stage(name: str, wall_s: float, frames: int, length_s: float) -> dict[str, 
 
 
 def time_read(path: Path) -> dict[str, Any]:
-    """Read and index the log as the replay endpoint opens it (groundstation.replay
+    """Read and index the log as the replay endpoint opens it (spherebench.replay
     open_replay); wall s, frames indexed, recorded length s."""
-    from groundstation.replay import open_replay
+    from spherebench.replay import open_replay
 
     t0 = time.perf_counter()
     ep = open_replay(path, 1.0, 0.0, clock=lambda: 0.0)
@@ -151,8 +151,8 @@ def time_read(path: Path) -> dict[str, Any]:
 def time_decode(path: Path) -> dict[str, Any]:
     """Play the log through the replay endpoint on a virtual clock, as ``replay --fast``
     does, and decode the frames with a bare MavCodec: no ground station at all."""
-    from groundstation.replay import FAST_STEP_S, open_replay
     from protocol.codec import MavCodec
+    from spherebench.replay import FAST_STEP_S, open_replay
 
     t0 = time.perf_counter()
     clock = [0.0]
@@ -172,8 +172,8 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
     """The replay as ``spherebench replay --fast --save rrd --viewer none`` builds it, with
     the StationParts named in ``off`` switched off; wall s from opening the station to the
     closed .rrd, frames the station took."""
-    from groundstation.replay import Replay, replay_into
     from spherebench.gcs_cli import close_station, open_station
+    from spherebench.replay import Replay, replay_into
 
     t0 = time.perf_counter()
     replay = Replay(path, fast=True)  # as cmd_replay: the log is opened before the view

@@ -183,12 +183,13 @@ def run_soak(
     times real time (0: as fast as possible); ``log_dir``: keep the mission log there."""
     from estimator.battery import BatteryEstimator, EstimatorParams
     from estimator.pendulum import PendulumKalman
-    from groundstation.mission_log import MissionLogWriter, MissionMeta
     from groundstation.script_input import ScriptInput
     from groundstation.session import GcsSession
     from groundstation.station import GroundStation, StationParts
+    from protocol.mission_log import MissionLogWriter, MissionMeta
     from sim.air_link import link_from
     from sim.sil import ClosedLoopPilot, closed_loop_twin
+    from spherebench.provenance import software_versions
 
     if not (math.isfinite(rate) and rate >= 0):
         raise ValueError(f"--rate must be >= 0 (0 = as fast as possible), got {rate:g}")
@@ -204,6 +205,7 @@ def run_soak(
             MissionMeta(rover="soak", endpoint="lockstep", started_unix=0.0, seed=sc.seed,
                         clock={"time_base": "sim", "t0_unix_us": 0}),
             durable=False,
+            versions=software_versions(),
         )  # fmt: skip
         station = GroundStation(
             GcsSession(),

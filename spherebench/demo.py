@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.core import Bridge
-from bridge.session import ZenohOptions, free_loopback_ports, open_session
+from bus.session import ZenohOptions, free_loopback_ports, open_session
 from groundstation.script_input import SCRIPTS_DIR
 from sim.scenario import Scenario, load_scenario
 from spherebench.output import finite_json

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bridge.session import BRIDGE_DEFAULT_LISTEN, SessionError, open_session
+from bus.session import BRIDGE_DEFAULT_LISTEN, SessionError, open_session
 
 if TYPE_CHECKING:  # the station (and the dialect it decodes) loads when a command runs
     from groundstation.station import Event, GroundStation
@@ -134,7 +134,7 @@ def twin_scenario(session: Any, rover: str, timeout_s: float = 1.5) -> dict | No
     """The scenario and seed of the twin flying ``rover`` (its twin/scenario queryable), or
     None when no twin answers within ``timeout_s`` (a real rover, a replay). Asked again every
     0.1 s: a session just opened learns the routes to the queryable only after a moment."""
-    from bridge.session import Keys
+    from bus.session import Keys
 
     deadline = time.monotonic() + timeout_s
     while True:
@@ -152,7 +152,8 @@ def twin_scenario(session: Any, rover: str, timeout_s: float = 1.5) -> dict | No
 def _mission_log(
     args: argparse.Namespace, rover: str, started: float, endpoint: str, twin: dict | None
 ) -> Any:
-    from groundstation.mission_log import MissionLogWriter, MissionMeta
+    from protocol.mission_log import MissionLogWriter, MissionMeta
+    from spherebench.provenance import software_versions
 
     if args.no_log:
         return None
@@ -170,7 +171,7 @@ def _mission_log(
         seed=None if twin is None else twin["seed"],
     )
     print(f"gcs: logging every frame to {path} (+ {path.name}.json)", file=sys.stderr)
-    return MissionLogWriter(path, meta)
+    return MissionLogWriter(path, meta, versions=software_versions())
 
 
 def _one_line_errors(command: str, fn: Any) -> Any:
@@ -198,7 +199,7 @@ def cmd_gcs(args: argparse.Namespace) -> int:
 def run_gcs(args: argparse.Namespace) -> dict:
     """The ground station of ``spherebench gcs`` (its flags in ``args``) until it ends; returns
     the mission's summary (GroundStation.summary, plus the log's path)."""
-    from bridge.session import check_rover
+    from bus.session import check_rover
     from groundstation.app import ZenohGroundStation
     from spherebench.live import stop_on_signals
 
@@ -256,8 +257,8 @@ def run_gcs(args: argparse.Namespace) -> dict:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``spherebench replay``: a mission log through the ground station as if live."""
-    from groundstation.replay import Replay, replay_into
     from spherebench.live import stop_on_signals
+    from spherebench.replay import Replay, replay_into
 
     path = Path(args.tlog)
     replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view

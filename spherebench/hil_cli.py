@@ -1,5 +1,5 @@
 """``spherebench hil --can INTERFACE:CHANNEL``: the twin's plant against a controller board on
-CAN (bridge.hil_plant), python-can bus by configuration, paced to real time; prints the
+CAN (sim.hil_plant), python-can bus by configuration, paced to real time; prints the
 closed-loop metrics, the targets they meet (spherebench.targets, with 10 % allowed over CAN)
 and the CAN counters of both sides.
 """
@@ -12,7 +12,7 @@ import sys
 import threading
 from typing import Any
 
-from bridge.hil_plant import FaultPlan, HilError, parse_fault
+from sim.hil_plant import FaultPlan, HilError, parse_fault
 
 HIL_TARGET_MARGIN = 0.10
 """Over CAN, a target row passes within this fraction of its bound (issue 6)."""
@@ -169,7 +169,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     except (HilError, ScenarioError) as exc:
         print(f"spherebench: error: {exc}", file=sys.stderr)
         return 2
-    from bridge.hil_plant import run_hil
+    from sim.hil_plant import run_hil
 
     try:
         summary = run_hil(

@@ -9,7 +9,7 @@
 
 The twin runs the closed-loop twin (C firmware in the loop) paced to the wall clock (sim.live),
 behind the modelled NRF24 link, with the far side of its radio on the twin/* keys
-(bridge.twin_link). The bridge routes the ground station's keys to an endpoint (bridge.core).
+(sim.twin_link). The bridge routes the ground station's keys to an endpoint (bridge.core).
 Both are Zenoh peers with explicit endpoints and multicast scouting off unless asked for; by
 default the twin listens on tcp/127.0.0.1:7447 and the bridge listens on tcp/127.0.0.1:7448
 (for ground stations) and connects to the twin's. Across hosts both are clients of a router
@@ -35,7 +35,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from bridge.endpoint import ACCEPTED_FORMS, EndpointError
-from bridge.session import (
+from bus.session import (
     BRIDGE_DEFAULT_LISTEN,
     MODES,
     ROUTER_DEFAULT_CONNECT,
@@ -49,8 +49,8 @@ from bridge.session import (
     read_password_file,
     undeclare_all,
 )
-from bridge.twin_link import ZenohGroundLink
 from sim.scenario import Scenario, ScenarioError, load_scenario
+from sim.twin_link import ZenohGroundLink
 
 DEFAULT_TWIN_SCENARIO = "demo"
 
@@ -86,7 +86,7 @@ class LiveTwin:
         self._thread: threading.Thread | None = None
 
     def _answer_scenario(self, query: Any) -> None:
-        from groundstation.mission_log import scenario_record
+        from sim.scenario_record import scenario_record
 
         try:
             body = {"scenario": scenario_record(self.scenario), "seed": self.scenario.seed}

@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from groundstation.mission_log import MissionLog, MissionLogError
-from groundstation.resim import SIGNALS, ResimError, format_resim, parse_overrides, resim
+from protocol.mission_log import MissionLog, MissionLogError
+from sim.resim import SIGNALS, ResimError, format_resim, parse_overrides, resim
 
 
 def cmd_resim(args: argparse.Namespace) -> int:
@@ -109,8 +109,9 @@ def bench_writer(n_frames: int = 720_000) -> list[str]:
     import tempfile
     import time
 
-    from groundstation.mission_log import MissionLogWriter, MissionMeta
+    from protocol.mission_log import MissionLogWriter, MissionMeta
     from protocol.tlog import TlogWriter, read_tlog
+    from spherebench.provenance import software_versions
 
     golden = Path(__file__).resolve().parent.parent / "tests" / "data" / "demo_4s.tlog"
     frames = [r.frame for r in read_tlog(golden.read_bytes())[0]]
@@ -129,7 +130,9 @@ def bench_writer(n_frames: int = 720_000) -> list[str]:
         for durable in (False, True):
             meta = MissionMeta("bench", "bench", 0.0)
             start = time.perf_counter()
-            with MissionLogWriter(Path(tmp) / f"m{durable}.tlog", meta, durable=durable) as m:
+            with MissionLogWriter(
+                Path(tmp) / f"m{durable}.tlog", meta, durable=durable, versions=software_versions()
+            ) as m:
                 for i in range(n_frames):
                     m.write(t0_us + i * 5000, frames[i % len(frames)])
             s = time.perf_counter() - start
@@ -149,12 +152,14 @@ def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> 
     import threading
     import time
 
-    from bridge.session import Keys, ZenohOptions, free_loopback_ports, open_session
-    from groundstation.mission_log import MissionLogWriter, MissionMeta, scenario_record
+    from bus.session import Keys, ZenohOptions, free_loopback_ports, open_session
     from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
+    from protocol.mission_log import MissionLogWriter, MissionMeta
     from sim.firmware import default_params, steer_full_scale
     from sim.scenario import Schedule, load_scenario
+    from sim.scenario_record import scenario_record
     from sim.sil import ScriptedOperator
+    from spherebench.provenance import software_versions
 
     sc = load_scenario("demo")
     twin_port, bridge_port = free_loopback_ports(2)
@@ -169,7 +174,7 @@ def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> 
     session = open_session(ZenohOptions(connect=(f"tcp/127.0.0.1:{bridge_port}",)))
     keys = Keys(rover)
     meta = MissionMeta(rover, "twin", time.time(), scenario_record(sc), sc.seed)
-    writer = MissionLogWriter(out, meta)
+    writer = MissionLogWriter(out, meta, versions=software_versions())
     full_scale = steer_full_scale({**default_params(), **dict(sc.firmware.params)})
     op = ScriptedOperator(Schedule(sc.drive.reference), sc.drive.command_period, full_scale, 1)
     lock = threading.Lock()

@@ -1,7 +1,7 @@
 """A mission log as a PNG a person can read at a glance: the dead-reckoned path, speed and
 lateral angle against their references, and the pack.
 
-The log is read back (groundstation.mission_log) and its downlink decoded through the same
+The log is read back (protocol.mission_log) and its downlink decoded through the same
 ``VehicleState`` the ground station used live, so the plot shows what the operator saw.
 """
 
@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from groundstation.mission_log import MissionLog
 from groundstation.vehicle import VehicleState
 from protocol.codec import ROVER_SYSTEM_ID, MavCodec
+from protocol.mission_log import MissionLog
 
 COLUMNS = (
     "t", "x", "y", "speed", "speed_ref", "lateral", "lateral_ref", "pack_v", "i1", "i2",

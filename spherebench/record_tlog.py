@@ -4,7 +4,7 @@ The scenario runs as ``spherebench sim`` runs it (the C firmware flies the twin;
 ground station drives it over the modelled NRF24 link when the scenario has one), with the
 ground station's end teed: every MAVLink frame the ground station sends and every one that
 reaches it is written as a .tlog record stamped with the simulated time (from a fixed start,
-so the same scenario gives the same file), through ``groundstation.mission_log``: the sidecar
+so the same scenario gives the same file), through ``protocol.mission_log``: the sidecar
 ``FILE.tlog.json`` carries the scenario, its seed and the exact clock (``time_base`` "sim"),
 so ``spherebench resim`` can fly the recorded commands again. The log is what a ground station
 would have recorded, losses included, and what ``replay:FILE.tlog`` plays back.
@@ -17,17 +17,18 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Protocol
 
-from groundstation.mission_log import (
+from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
+from protocol.mission_log import (
     MissionLogError,
     MissionLogWriter,
     MissionMeta,
-    scenario_record,
     sidecar_path,
 )
-from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec
 from sim.runner import run_scenario
 from sim.scenario import Scenario, ScenarioError
+from sim.scenario_record import scenario_record
 from sim.sil import GroundLink
+from spherebench.provenance import software_versions
 
 DEFAULT_START_UNIX_S = 1_767_225_600
 """Timestamp of simulated t = 0 in the log: 2026-01-01T00:00:00Z, s since the Unix epoch."""
@@ -134,7 +135,7 @@ def record_tlog_file(
     try:
         # durable=False: a lockstep log can be made again; written out every 0.5 s of sim
         # time all the same, fsynced once at close
-        writer = MissionLogWriter(path, meta, durable=False)
+        writer = MissionLogWriter(path, meta, durable=False, versions=software_versions())
     except MissionLogError as exc:
         raise ScenarioError(str(exc)) from None
     try:

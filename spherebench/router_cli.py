@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.router import DEFAULT_ACL, RouterError, RouterOptions, open_router
-from bridge.session import ROUTER_DEFAULT_LISTEN
+from bus.session import ROUTER_DEFAULT_LISTEN
 
 
 def cmd_router(args: argparse.Namespace) -> int:

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from bridge.core import Bridge
-from bridge.session import free_loopback_ports as free_ports
+from bus.session import free_loopback_ports as free_ports
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.telemetry import DEFAULT_STREAMS, DOWN
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from bridge.session import free_loopback_ports as free_ports
+from bus.session import free_loopback_ports as free_ports
 
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 

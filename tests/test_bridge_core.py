@@ -13,7 +13,7 @@ import pytest
 
 from bridge.core import Bridge
 from bridge.endpoint import ACCEPTED_FORMS
-from bridge.session import free_loopback_ports as free_ports
+from bus.session import free_loopback_ports as free_ports
 from protocol.codec import dialect
 from sim.scenario import load_scenario
 from spherebench.live import LiveTwin

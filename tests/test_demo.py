@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from groundstation.mission_log import MissionLog
 from groundstation.script_input import load_script
+from protocol.mission_log import MissionLog
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from sim.scene import ramp_rest_height

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge.session import CONNECT_RETRY_MS, Keys
-from bridge.session import free_loopback_ports as free_ports
-from bridge.twin_link import parse_truth
-from groundstation.mission_log import MissionLog
+from bus.session import CONNECT_RETRY_MS, Keys
+from bus.session import free_loopback_ports as free_ports
+from bus.truth import parse_truth
 from groundstation.session import LINK_LOST_S
+from protocol.mission_log import MissionLog
 from sim.firmware import default_params
 from sim.scenario import load_scenario
 from spherebench.demo import loopback_twin_and_bridge

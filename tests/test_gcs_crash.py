@@ -10,7 +10,7 @@ import subprocess
 import sys
 import time
 
-from groundstation.mission_log import MissionLog
+from protocol.mission_log import MissionLog
 from sim.scenario import load_scenario
 from spherebench.demo import loopback_twin_and_bridge
 

@@ -16,8 +16,8 @@ import threading
 
 import pytest
 
-from groundstation.mission_log import MissionLog
 from protocol.codec import MavCodec
+from protocol.mission_log import MissionLog
 from sim.scenario import load_scenario
 from spherebench.cli import main
 from spherebench.demo import loopback_twin_and_bridge

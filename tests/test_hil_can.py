@@ -21,8 +21,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from bridge import hil_frames as hf
-from bridge.hil_plant import FaultPlan, HilError, HilPlant, parse_fault, run_hil
+from protocol import hil_frames as hf
+from sim.hil_plant import FaultPlan, HilError, HilPlant, parse_fault, run_hil
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from spherebench.cli import build_parser, main

@@ -1,4 +1,4 @@
-"""Mission logs (groundstation.mission_log): both directions in a .tlog that pymavlink reads,
+"""Mission logs (protocol.mission_log): both directions in a .tlog that pymavlink reads,
 the sidecar, crash safety under kill -9, and seeking by time."""
 
 from __future__ import annotations
@@ -13,19 +13,18 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.mission_log import (
-    DIALECT_XML,
+from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
+from protocol.mission_log import (
     MissionLog,
     MissionLogError,
     MissionLogWriter,
     MissionMeta,
-    scenario_from_record,
-    scenario_record,
     sidecar_path,
 )
-from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.tlog import read_tlog
 from sim.scenario import load_scenario
+from sim.scenario_record import scenario_from_record, scenario_record
+from spherebench.provenance import DIALECT_XML, software_versions
 
 REPO = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).parent / "data" / "demo_4s.tlog"
@@ -58,7 +57,7 @@ def _mission(n_down: int, n_up: int) -> list[tuple[int, bytes]]:
 def test_both_directions_go_into_one_tlog_and_come_back_split_by_system_id(tmp_path):
     path = tmp_path / "m.tlog"
     mission = _mission(300, 100)
-    with MissionLogWriter(path, META) as w:
+    with MissionLogWriter(path, META, versions=software_versions()) as w:
         for t, f in mission:
             w.write(t, f)
     log = MissionLog.open(path)
@@ -109,7 +108,7 @@ def test_records_reach_the_file_within_half_a_second_of_the_callers_clock(tmp_pa
 _CHILD = r"""
 import sys, time
 from pathlib import Path
-from groundstation.mission_log import MissionLogWriter, MissionMeta
+from protocol.mission_log import MissionLogWriter, MissionMeta
 from protocol.codec import MavCodec, dialect
 from protocol.tlog import read_tlog
 
@@ -131,7 +130,7 @@ def _mavlogdump(path: Path) -> list[dict]:
     """pymavlink's own mavlogdump.py on ``path`` with the spherebench dialect, JSON lines."""
     code = (
         "import os, runpy, sys\n"
-        "from groundstation.mission_log import install_pymavlink_dialect\n"
+        "from protocol.mission_log import install_pymavlink_dialect\n"
         "install_pymavlink_dialect()\n"
         "script = os.path.join(os.path.dirname(sys.executable), 'mavlogdump.py')\n"
         "sys.argv = ['mavlogdump.py', '--dialect', 'spherebench', '--format', 'json',\n"
@@ -192,7 +191,7 @@ def test_after_kill_9_the_log_reads_back_and_at_most_one_second_is_lost(tmp_path
 def test_mavutil_reads_a_mission_log_with_the_spherebench_dialect(tmp_path):
     from pymavlink import mavutil
 
-    from groundstation.mission_log import install_pymavlink_dialect
+    from protocol.mission_log import install_pymavlink_dialect
 
     path = tmp_path / "m.tlog"
     mission = _mission(200, 50)

@@ -23,7 +23,7 @@ from bridge.endpoint import (
 )
 from bridge.raw_serial_endpoint import RawSerialEndpoint
 from bridge.serial_endpoint import ALIVE_S
-from bridge.session import free_loopback_ports as free_ports
+from bus.session import free_loopback_ports as free_ports
 from protocol.codec import MavCodec, dialect
 
 from .zenoh_helpers import ep, wait_for

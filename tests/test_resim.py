@@ -1,5 +1,5 @@
 """``spherebench resim``: a mission log's recorded commands flown again in the twin, the new
-telemetry compared with the recorded one (groundstation.resim)."""
+telemetry compared with the recorded one (sim.resim)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.mission_log import MissionLog, sidecar_path
-from groundstation.resim import (
+from protocol.codec import GCS_SYSTEM_ID
+from protocol.mission_log import MissionLog, sidecar_path
+from sim.resim import (
     THRESHOLDS,
     Telemetry,
     clock_from_downlink,
@@ -18,7 +19,6 @@ from groundstation.resim import (
     resim,
     unwrap_ms,
 )
-from protocol.codec import GCS_SYSTEM_ID
 from spherebench.cli import main
 from spherebench.record_tlog import DEFAULT_START_UNIX_S
 

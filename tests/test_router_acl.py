@@ -34,7 +34,7 @@ from bridge.router import (
     parse_users,
     router_config,
 )
-from bridge.session import (
+from bus.session import (
     ROUTER_DEFAULT_CONNECT,
     SessionError,
     ZenohOptions,

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from bridge.core import Bridge
-from bridge.gateway_emulator import GatewayEmulator
-from bridge.session import free_loopback_ports as free_ports
+from bus.session import free_loopback_ports as free_ports
+from sim.gateway_emulator import GatewayEmulator
 
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from bridge.endpoint import EndpointContext, EndpointError, make_endpoint
-from bridge.gateway_emulator import GatewayEmulator
 from bridge.serial_endpoint import ALIVE_S, LOCAL_RADIO_SYSTEM_ID, SerialEndpoint
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.nrf24 import GilbertElliott, LinkConfig, Nrf24Link
+from sim.gateway_emulator import GatewayEmulator
 
 
 class Ground:

@@ -1,4 +1,4 @@
-"""The USB radio gateway's serial framing (bridge.gateway_framing): COBS frames with a CRC,
+"""The USB radio gateway's serial framing (protocol.gateway_framing): COBS frames with a CRC,
 carrying NRF24 payloads and the gateway's status, surviving any byte stream."""
 
 from __future__ import annotations
@@ -7,7 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bridge.gateway_framing import (
+from protocol.codec import dialect
+from protocol.gateway_framing import (
     MAX_PAYLOAD,
     OVERHEAD,
     STATUS_BODY_LEN,
@@ -21,7 +22,6 @@ from bridge.gateway_framing import (
     crc16_mcrf4xx,
     encode_frame,
 )
-from protocol.codec import dialect
 
 
 def _payloads(rng: np.random.Generator, n: int) -> list[bytes]:

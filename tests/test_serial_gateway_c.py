@@ -1,5 +1,5 @@
 """The gateway firmware's framing in C (firmware/gateway/gateway_framing.c) against the Python
-one (bridge.gateway_framing), byte for byte, built for the host; and the firmware itself built
+one (protocol.gateway_framing), byte for byte, built for the host; and the firmware itself built
 for the ATmega328P (a .hex on the rover's own drivers)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridge.gateway_framing import (
+from protocol.gateway_framing import (
     FRAME_PAYLOAD,
     FRAME_STATUS,
     FrameDecoder,

@@ -98,8 +98,8 @@ def test_a_keygen_key_signs_commands_the_firmware_core_obeys(tmp_path):
 
 
 def test_a_scenario_carries_the_key_files_path_never_the_key(tmp_path):
-    from groundstation.mission_log import scenario_record
     from sim.scenario import ScenarioError, parse_scenario
+    from sim.scenario_record import scenario_record
 
     path = tmp_path / "twin.key"
     assert _keygen(path) == 0

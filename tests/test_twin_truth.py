@@ -9,9 +9,9 @@ import threading
 
 import pytest
 
-from bridge.session import Keys
-from bridge.session import free_loopback_ports as free_ports
-from bridge.twin_link import TRUTH_FIELDS, parse_truth, truth_json
+from bus.session import Keys
+from bus.session import free_loopback_ports as free_ports
+from bus.truth import TRUTH_FIELDS, parse_truth, truth_json
 from sim.scenario import load_scenario
 from sim.sil import closed_loop_twin
 from spherebench.live import LiveTwin

@@ -8,7 +8,7 @@ import threading
 import time
 from collections import Counter
 
-from bridge.session import Keys, ZenohOptions, open_session
+from bus.session import Keys, ZenohOptions, open_session
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, ROVER_SYSTEM_ID, MavCodec, dialect
 
 

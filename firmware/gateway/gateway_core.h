@@ -23,7 +23,7 @@
 #include "drv_nrf24.h"
 #include "gateway_framing.h"
 
-#define GW_STATUS_PERIOD_MS 100u /* STATUS_PERIOD_S in bridge/gateway_framing.py */
+#define GW_STATUS_PERIOD_MS 100u /* STATUS_PERIOD_S in protocol/gateway_framing.py */
 #define GW_STALE_MS 500u         /* waiting ACK payloads are dropped after this rover silence */
 #define GW_QUEUE 8u              /* host payloads waiting for a TX FIFO slot */
 #define GW_TX_FIFO 3u            /* the nRF24's TX FIFO: ACK payloads loaded */

@@ -1,5 +1,5 @@
 /* The USB radio gateway's serial framing (bridge/GATEWAY.md): the C mirror of
- * bridge/gateway_framing.py. Pure C99, no Arduino, no allocation: the firmware (gateway.c)
+ * protocol/gateway_framing.py. Pure C99, no Arduino, no allocation: the firmware (gateway.c)
  * and the host cross-check (tests/test_serial_gateway_c.py) build the same file.
  *
  * Wire: COBS(type, seq, body..., crc_lo, crc_hi) 0x00, CRC-16/MCRF4XX over type..body.

@@ -9,7 +9,7 @@ framing and takes the host's frames, with no radio on the SPI bus.
 
 Runs the ELF in simavr_pty as an ATmega328P at 16 MHz (flat out, UART0 on a pty), opens the
 pty as the serial endpoint would (one 0x00 to flush), sends one good PAYLOAD frame and one
-with a broken CRC, and decodes everything the gateway writes with bridge.gateway_framing until
+with a broken CRC, and decodes everything the gateway writes with protocol.gateway_framing until
 --reports STATUS frames arrived. Checks, from GATEWAY.md and gateway_core.h (never from a
 previous run): only STATUS frames (no rover on the air), none rejected, sequence numbers
 consecutive, version 1, radio_ok clear (no chip answers), max_payload 32, uptime exactly
@@ -42,7 +42,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from bridge.endpoint import EndpointContext, make_endpoint  # noqa: E402  (the repo path first)
-from bridge.gateway_framing import (  # noqa: E402
+from protocol.gateway_framing import (  # noqa: E402
     MAX_PAYLOAD,
     STATUS_VERSION,
     FrameDecoder,

@@ -14,7 +14,7 @@ Faults, for tests: ``silent`` (a hung gateway: reads and writes nothing), ``unpl
 pty goes away, as a USB device does) and ``replug()`` (a new pty behind the same path: the
 emulator publishes its port as a symlink, like udev's /dev/serial/by-id/ names).
 
-    python -m bridge.gateway_emulator --link /tmp/spherebench-gateway [--loss 0.1]
+    python -m sim.gateway_emulator --link /tmp/spherebench-gateway [--loss 0.1]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import tty
 from pathlib import Path
 from typing import Protocol
 
-from bridge.gateway_framing import (
+from protocol.gateway_framing import (
     STATUS_PERIOD_S,
     FrameDecoder,
     FrameEncoder,

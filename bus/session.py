@@ -120,7 +120,7 @@ class Keys:
 
     @property
     def twin_truth(self) -> str:
-        """The twin's ground truth (bridge.twin_link.truth_json)."""
+        """The twin's ground truth (bus.truth.truth_json)."""
         return self._k("twin/truth")
 
     @property

@@ -24,24 +24,18 @@ index (bisect on the timestamps, never on byte offsets) for seeking.
 from __future__ import annotations
 
 import bisect
-import dataclasses
-import hashlib
 import itertools
 import json
 import os
-import subprocess
 import sys
-import typing
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 from protocol.codec import GCS_SYSTEM_ID, ROVER_SYSTEM_ID
 from protocol.tlog import TlogRecord, TlogStats, encode_record, read_tlog
 
-REPO = Path(__file__).resolve().parent.parent
-DIALECT_XML = REPO / "protocol" / "spherebench.xml"
 FORMAT = "spherebench-mission-log"
 FORMAT_VERSION = 1
 FLUSH_PERIOD_S = 0.5
@@ -77,37 +71,6 @@ class MissionMeta:
     seed: int | None = None
     clock: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
-
-
-@lru_cache(maxsize=1)
-def software_versions() -> dict[str, Any]:
-    """Firmware, dialect and pymavlink versions of this checkout (read once per process)."""
-    import pymavlink
-
-    from sim.firmware import ABI_VERSION, LIB_PATH
-
-    def sha256(path: Path) -> str | None:
-        try:
-            return hashlib.sha256(path.read_bytes()).hexdigest()
-        except OSError:
-            return None
-
-    try:
-        described = subprocess.run(
-            ["git", "-C", str(REPO), "describe", "--always", "--dirty"],
-            capture_output=True, text=True, timeout=5, check=False,
-        ).stdout.strip() or None  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        described = None
-    return {
-        "firmware": {
-            "abi_version": ABI_VERSION,
-            "library_sha256": sha256(LIB_PATH),
-            "git_describe": described,
-        },
-        "dialect": {"name": "spherebench", "xml_sha256": sha256(DIALECT_XML)},
-        "pymavlink": getattr(pymavlink, "__version__", None),
-    }
 
 
 def sidecar_dict(
@@ -183,7 +146,7 @@ class MissionLogWriter:
         self.sidecar = sidecar_path(self.path)
         self.meta = meta
         self.durable = durable
-        self.versions = software_versions() if versions is None else versions
+        self.versions = {} if versions is None else versions
         self._period_us = round(flush_period_s * 1e6)
         self._buf = bytearray()
         self._last_flush_us: int | None = None
@@ -291,61 +254,6 @@ class MissionLogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-# --- scenarios in the sidecar -------------------------------------------------------------
-
-
-def scenario_record(scenario: Any, toml_path: Path | None = None) -> dict[str, Any]:
-    """A ``sim.scenario.Scenario`` as JSON-able data: its name and every field (so the twin can
-    be rebuilt exactly, overrides included), plus the TOML file's path, text and sha256 when
-    the caller knows it."""
-    rec: dict[str, Any] = {"name": scenario.name, "fields": dataclasses.asdict(scenario)}
-    if toml_path is not None:
-        text = Path(toml_path).read_text(encoding="utf-8")
-        rec["toml"] = {
-            "path": str(toml_path),
-            "sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "text": text,
-        }
-    return rec
-
-
-def _tuples(v: Any) -> Any:
-    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ValueError(f"{where} is not a table")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{where} has unknown field {unknown[0]!r} (a newer spherebench?)")
-    kw = {}
-    for name, value in data.items():
-        t = hints[name]
-        kw[name] = (
-            _build(t, value, f"{where}.{name}") if dataclasses.is_dataclass(t) else _tuples(value)
-        )
-    return cls(**kw)
-
-
-def scenario_from_record(rec: dict[str, Any], src: str) -> Any:
-    """The ``Scenario`` a ``scenario_record`` describes (MissionLogError naming ``src`` when it
-    does not describe one)."""
-    from sim.scenario import Scenario
-
-    try:
-        if not isinstance(rec, dict) or "fields" not in rec:
-            raise ValueError("scenario has no 'fields'")
-        return _build(Scenario, rec["fields"], "scenario")
-    except (ValueError, TypeError) as exc:
-        raise MissionLogError(f"{src}: bad scenario in the sidecar: {exc}") from None
-
-
-# --- reading ------------------------------------------------------------------------------
 
 
 def _load_sidecar(path: Path) -> dict[str, Any]:

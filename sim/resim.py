@@ -38,9 +38,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from groundstation.mission_log import MissionLog, MissionLogError, scenario_from_record
 from protocol.codec import MavCodec, Message
+from protocol.mission_log import MissionLog, MissionLogError
 from protocol.tlog import TlogRecord
+from sim.scenario_record import scenario_from_record
 from sim.sil import GroundLink
 
 WRAP_MS = 4_294_967.296

@@ -14,39 +14,15 @@ the wall clock.
 
 from __future__ import annotations
 
-import json
 import threading
 from typing import Any
 
-from bridge.session import Keys, undeclare_all
+from bus.session import Keys, undeclare_all
+from bus.truth import truth_json
 
 MAX_QUEUED_BYTES = 64 * 1024
 """Bytes from the bridge held for the rover at most; beyond it the oldest are dropped (a
 stalled twin must not grow without bound). The rover's radio reads far less per tick."""
-
-
-TRUTH_FIELDS = ("t", "x", "y", "z", "speed", "heading", "forward", "lateral", "soc", "pack_v")
-"""Keys of a twin/truth sample: sim time (s, = the firmware's time since boot), shell centre
-(m, world), speed along the heading (m/s), heading (rad), pendulum-assembly forward and lateral
-angles from the vertical (rad, the SB_PENDULUM definitions), state of charge (0..1) and pack
-terminal voltage (V)."""
-
-
-def truth_json(truth: Any) -> str:
-    """One twin/truth sample (TRUTH_FIELDS) from a ``sim.twin.Truth``."""
-    x, y, z = truth.pos
-    values = (truth.t, x, y, z, truth.speed, truth.heading, truth.forward, truth.lateral,
-              truth.soc, truth.pack_voltage)  # fmt: skip
-    return json.dumps(dict(zip(TRUTH_FIELDS, (round(v, 7) for v in values), strict=True)))
-
-
-def parse_truth(payload: bytes | str) -> dict[str, float] | None:
-    """A twin/truth sample as a dict of floats, or None when it is not one (ignored)."""
-    try:
-        d = json.loads(payload)
-        return {k: float(d[k]) for k in TRUTH_FIELDS}
-    except (ValueError, KeyError, TypeError):
-        return None
 
 
 class ZenohGroundLink:

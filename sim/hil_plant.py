@@ -1,7 +1,7 @@
 """The plant side of hardware in the loop over CAN: the closed-loop twin without its firmware.
 
 Each control period the twin's virtual sensors are sampled live (sim.sensor_stream, as the
-software-in-the-loop pilot does) and sent as the seven sample frames of bridge.hil_frames; the
+software-in-the-loop pilot does) and sent as the seven sample frames of protocol.hil_frames; the
 board's SETPOINT frames set the drive chain's currents from the next twin tick on (the latest
 one wins: the ESCON holds a setpoint until told otherwise). The scenario's scripted ground
 station (sim.sil.ScriptedOperator: HEARTBEAT, MANUAL_CONTROL from the reference table, arm until
@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from bridge import hil_frames as hf
+from protocol import hil_frames as hf
 from sim.firmware import MODES, default_params, steer_full_scale
 from sim.live import MIN_SLEEP_S, Pacer
 from sim.metrics import compute_metrics
@@ -94,7 +94,7 @@ class CanCounters:
     )
     tx_bytes_tunnel: int = 0
     rx_bytes_tunnel: int = 0
-    tx_bits: int = 0  # worst-case wire bits (bridge.hil_frames.frame_bits), both ways
+    tx_bits: int = 0  # worst-case wire bits (protocol.hil_frames.frame_bits), both ways
     rx_bits: int = 0
     samples_dropped: int = 0  # by the fault plan
     frames_delayed: int = 0  # by the fault plan
