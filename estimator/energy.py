@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hardware import rover as hw
+
 G_M_S2 = 9.81  # gravity, m/s² (value that gives table 3.4's 20.84 N m)
 
 # --- Table 3.1: rover data, coefficients, pendulum motor data, goals -------------------------
@@ -26,21 +28,21 @@ M_SHELL_KG = 6.74  # M_S, shell + differential + electronics mass, kg
 M_PENDULUM_KG = 15.65  # m_P, pendulum mass, kg
 A_COM_M = 0.0914  # a, barycenter position of the spherical robot, m
 L_PENDULUM_M = 0.1357  # L_P, barycenter distance of the pendulum, m (printed "13.57Nm")
-ETA_DIFFERENTIAL = 0.98  # η_D, differential box efficiency
-ETA_BELT = 0.95  # η_B, belt efficiency
-ETA_GEARHEAD = 0.72  # η_G, gearhead efficiency
-ETA_MOTOR = 0.91  # η_M, pendulum motor efficiency
-KT_NM_PER_A = 0.0302  # k_T, torque constant, N m/A (30.2 mNm/A)
-KV_RPM_PER_V = 317.0  # k_V, speed constant, rpm/V
-RA_OHM = 0.299  # R_a, terminal resistance, Ω
-R_SPHERE_M = 0.25  # R_S, sphere radius, m
+ETA_DIFFERENTIAL = hw.ETA_DIFFERENTIAL  # η_D, differential box efficiency
+ETA_BELT = hw.ETA_BELT  # η_B, belt efficiency
+ETA_GEARHEAD = hw.ETA_GEARHEAD  # η_G, gearhead efficiency
+ETA_MOTOR = hw.MOTOR_EFFICIENCY  # η_M, pendulum motor efficiency
+KT_NM_PER_A = hw.MOTOR_KT_NM_PER_A  # k_T, torque constant, N m/A (30.2 mNm/A)
+KV_RPM_PER_V = hw.MOTOR_KV_RPM_PER_V  # k_V, speed constant, rpm/V
+RA_OHM = hw.MOTOR_RA_OHM  # R_a, terminal resistance, Ω
+R_SPHERE_M = hw.SHELL_RADIUS_M  # R_S, sphere radius, m
 H_STEP_M = 0.10  # h, maximum step height, m
 OMEGA_SPHERE_RAD_S = 10.0  # ω, nominal rolling speed, rad/s
 ALPHA_SLOPE_DEG = 15.0  # α, nominal slope angle, deg
 T_NOMINAL_H = 1.0  # T, operation time in nominal conditions, h
 
 # --- Section 3.3 / table 3.2: plain ---------------------------------------------------------
-GEAR_RATIO = 81.0  # gearhead ratio 81:1 (section 3.3)
+GEAR_RATIO = hw.GEAR_RATIO  # gearhead ratio 81:1 (section 3.3)
 THETA_PLAIN_DEG = 15.0  # θ, imposed pendulum angle on the plain, deg (table 3.2)
 
 # --- Section 3.4 / table 3.3: slope ---------------------------------------------------------

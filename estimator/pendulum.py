@@ -72,8 +72,8 @@ from estimator.pendulum_inputs import (
     box_from_up,
     rot_x,
 )
+from hardware.rover import SHELL_RADIUS_M
 
-SHELL_RADIUS_M = 0.25  # thesis table 4.1
 R_BOX_IMU_M = (0.03, 0.0, 0.02)  # box IMU from the shell centre, box frame (rover.xml)
 R_PEND_IMU_M = (0.0, 0.02, -0.12)  # pendulum IMU from the shell centre, pendulum frame
 

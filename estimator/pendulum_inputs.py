@@ -25,11 +25,10 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-G0_MPS2 = 9.80665  # standard gravity, m/s^2
-ACCEL_LSB_PER_G = 8192.0  # MPU-6050 AFS_SEL = 1
-GYRO_LSB_PER_DPS = 65.5  # MPU-6050 FS_SEL = 1
-ENCODER_COUNTS_PER_TURN = 2000.0  # HEDL 5540, quadrature
-GEAR_RATIO = 81.0  # GP 42 C
+from hardware import rover as hw
+from hardware.rover import ACCEL_LSB_PER_G, G0_MPS2, GEAR_RATIO, GYRO_LSB_PER_DPS
+
+ENCODER_COUNTS_PER_TURN = float(hw.ENCODER_COUNTS_PER_TURN)
 CALIBRATION_S = 0.5  # still window for the offsets, s (inside the firmware's own 1 s at rest)
 
 _ACC_SCALE = G0_MPS2 / ACCEL_LSB_PER_G  # m/s^2 per LSB

@@ -28,11 +28,8 @@ import numpy as np
 import rerun.blueprint as rrb
 
 from groundstation.rerun_modes import MODES as VIEWER_MODES
+from hardware.rover import SHELL_RADIUS_M
 
-SHELL_RADIUS_M = 0.25
-"""Shell radius, m (0.5 m ball; ``sim/models/rover.xml`` geom ``shell``)."""
-PENDULUM_COM_M = 0.1336
-"""Pendulum centre of mass below the main shaft, m (DESIGN.md; rover.xml ``pendulum_mass``)."""
 PENDULUM_BOX_HALF_M = (0.09, 0.07, 0.05)
 """Half sizes of the pendulum mass box, m (rover.xml ``pendulum_mass``)."""
 

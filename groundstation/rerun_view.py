@@ -53,6 +53,7 @@ from groundstation.rerun_viewer import SPAWN_GRACE_S as SPAWN_GRACE_S
 from groundstation.rerun_viewer import ViewerProcess as ViewerProcess
 from groundstation.rerun_viewer import free_port as free_port
 from groundstation.rerun_viewer import rerun_executable as rerun_executable
+from hardware import rover as hw
 
 APPLICATION_ID = "spherebench"
 PATH_COLOR = (240, 160, 0)
@@ -152,7 +153,7 @@ class TelemetryView:
     def _log_static(self) -> None:
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        m = bp.shell_meridians(bp.SHELL_RADIUS_M)
+        m = bp.shell_meridians(hw.SHELL_RADIUS_M)
         rec.log(
             bp.SHELL_PATH,
             rr.LineStrips3D(m, colors=[(220, 40, 40), (120, 170, 230), (120, 170, 230)]),
@@ -161,14 +162,14 @@ class TelemetryView:
         rec.log(
             f"{bp.PENDULUM_PATH}/rod",
             rr.LineStrips3D(
-                [[(0.0, 0.0, 0.0), (0.0, 0.0, -bp.PENDULUM_COM_M)]], colors=[(90, 90, 90)]
+                [[(0.0, 0.0, 0.0), (0.0, 0.0, -hw.PENDULUM_COM_M)]], colors=[(90, 90, 90)]
             ),
             static=True,
         )
         rec.log(
             f"{bp.PENDULUM_PATH}/mass",
             rr.Boxes3D(
-                centers=[(0.0, 0.0, -bp.PENDULUM_COM_M)],
+                centers=[(0.0, 0.0, -hw.PENDULUM_COM_M)],
                 half_sizes=[bp.PENDULUM_BOX_HALF_M],
                 colors=[(80, 80, 95)],
                 fill_mode="solid",
@@ -299,7 +300,7 @@ class TelemetryView:
         if len(self._pose):
             t, g, v = self._pose.take()
             x, y, head, pitch, fwd, lat = v.T
-            xyz = np.stack([x, y, np.full_like(x, bp.SHELL_RADIUS_M)], axis=-1)
+            xyz = np.stack([x, y, np.full_like(x, hw.SHELL_RADIUS_M)], axis=-1)
             q_yaw, q_roll, q_pend = (
                 bp.quat_yaw(head),
                 bp.quat_roll_forward(pitch),

@@ -18,17 +18,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol._generated import spherebench as mavlink
+from protocol.codec import FIRMWARE_MODES
 
 MAX_DR_GAP_S = 0.5
 """Longest telemetry gap (s, rover time) the dead reckoning integrates across."""
 _NOT_MEASURED = 0x7FFF  # SB_MOTORS.current1/2 when the ESCON monitor is not read
 
-MODE_NAMES = {
-    mavlink.SB_FIRMWARE_MODE_CALIBRATING: "calibrating",
-    mavlink.SB_FIRMWARE_MODE_DISARMED: "disarmed",
-    mavlink.SB_FIRMWARE_MODE_ARMED: "armed",
-    mavlink.SB_FIRMWARE_MODE_FAILSAFE: "failsafe",
-}
+MODE_NAMES = dict(enumerate(FIRMWARE_MODES))
+"""SB_FIRMWARE_MODE value -> name."""
 
 
 @dataclass

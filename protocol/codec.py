@@ -75,6 +75,22 @@ MANUAL_AXIS_INVALID = 0x7FFF
 """INT16_MAX on a MANUAL_CONTROL axis means "axis not in use" (common.xml)."""
 
 
+def enum_names(enum: str, prefix: str) -> tuple[str, ...]:
+    """The entries of dialect enum ``enum`` in value order, lower-case without ``prefix``
+    (``SB_FIRMWARE_MODE_ARMED`` -> ``armed``); the values must be 0, 1, 2, ... (the index is
+    the value)."""
+    table = dialect.enums[enum]
+    entries = {v: e.name for v, e in table.items() if not e.name.endswith("_ENUM_END")}
+    if sorted(entries) != list(range(len(entries))):
+        raise ValueError(f"{enum}: values are not 0..{len(entries) - 1}")
+    return tuple(entries[v].removeprefix(prefix).lower() for v in range(len(entries)))
+
+
+FIRMWARE_MODES = enum_names("SB_FIRMWARE_MODE", "SB_FIRMWARE_MODE_")
+"""The firmware's modes by value (SB_FIRMWARE_MODE, = enum rc_mode of rover_core.h):
+calibrating, disarmed, armed, failsafe."""
+
+
 @dataclass(frozen=True)
 class CodecStats:
     """What a MavCodec has seen since it was made.

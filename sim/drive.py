@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hardware import rover as hw
+
 RPM_PER_V_TO_RAD_S_PER_V = 2.0 * math.pi / 60.0
 
 
@@ -33,10 +35,10 @@ RPM_PER_V_TO_RAD_S_PER_V = 2.0 * math.pi / 60.0
 class MotorParams:
     """Maxon RE 40 (thesis table 3.1)."""
 
-    kt_nm_per_a: float = 0.0302  # torque constant, N m / A
-    kv_rpm_per_v: float = 317.0  # speed constant, rpm / V
-    ra_ohm: float = 0.299  # terminal resistance, Ω
-    efficiency: float = 0.91  # η_M, shaft torque = η_M kT I (eq. 3.5)
+    kt_nm_per_a: float = hw.MOTOR_KT_NM_PER_A  # torque constant, N m / A
+    kv_rpm_per_v: float = hw.MOTOR_KV_RPM_PER_V  # speed constant, rpm / V
+    ra_ohm: float = hw.MOTOR_RA_OHM  # terminal resistance, Ω
+    efficiency: float = hw.MOTOR_EFFICIENCY  # η_M, shaft torque = η_M kT I (eq. 3.5)
 
     @property
     def kv_rad_s_per_v(self) -> float:
@@ -49,10 +51,10 @@ class TransmissionParams:
     """GP 42 C gearhead, belt and differential (table 3.1). The 81:1 ratio lives in the MJCF
     tendons (sim/models/rover.xml); it is repeated here only for reporting."""
 
-    gear_ratio: float = 81.0
-    eta_gearhead: float = 0.72
-    eta_belt: float = 0.95
-    eta_differential: float = 0.98
+    gear_ratio: float = hw.GEAR_RATIO
+    eta_gearhead: float = hw.ETA_GEARHEAD
+    eta_belt: float = hw.ETA_BELT
+    eta_differential: float = hw.ETA_DIFFERENTIAL
     blend_speed_rad_s: float = 5.0  # ω₀ of the motoring/backdriven blend, motor shaft rad/s
 
 
@@ -60,8 +62,8 @@ class TransmissionParams:
 class DriverParams:
     """ESCON 50/5 in current mode."""
 
-    i_continuous_a: float = 5.0
-    i_peak_a: float = 15.0
+    i_continuous_a: float = hw.DRIVER_I_CONTINUOUS_A
+    i_peak_a: float = hw.DRIVER_I_PEAK_A
     peak_time_s: float = 4.0  # longest stretch above the continuous current
     peak_recovery_s: float = 20.0  # time to refill an empty peak budget at <= continuous current
     v_out_ratio: float = 0.98  # max output voltage / supply voltage

@@ -15,11 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from protocol.codec import FIRMWARE_MODES
+
 REPO = Path(__file__).resolve().parent.parent
 LIB_PATH = REPO / "firmware" / "build" / "host" / "librover_core.so"
 ABI_VERSION = 4  # RC_ABI_VERSION of the header these structs mirror
 
-MODES = ("calibrating", "disarmed", "armed", "failsafe")
+MODES = FIRMWARE_MODES
+"""rc_outputs.mode by value (the dialect's SB_FIRMWARE_MODE)."""
 CALIB_STATES = ("done", "collecting", "gyro moved", "accel moved", "joint moved")
 """enum rc_calib_state: why a boot calibration has not completed yet (rc_outputs.calib_state)."""
 STEER_MODES = ("yaw_rate", "lateral")

@@ -25,6 +25,7 @@ import can
 import numpy as np
 
 from protocol import hil_frames as hf
+from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 from sim.firmware import MODES, default_params, steer_full_scale
 from sim.live import MIN_SLEEP_S, Pacer
 from sim.metrics import compute_metrics
@@ -129,10 +130,14 @@ class HilPlant:
         # the board flies its defaults and what is uploaded below (its steering mode)
         full_scale = steer_full_scale({**default_params(), **dict(scenario.firmware.params)})
         for t, v, steer in scenario.drive.reference:
-            if abs(math.radians(steer)) > full_scale + 1e-6 or abs(v) > 2.5 + 1e-6:
+            if (
+                abs(math.radians(steer)) > full_scale + 1e-6
+                or abs(v) > MANUAL_SPEED_FULL_SCALE_MPS + 1e-6
+            ):
                 raise HilError(
                     f"[drive] reference at t = {t:g} s is beyond what the board accepts "
-                    f"(|speed| <= 2.5 m/s, |steer| <= {math.degrees(full_scale):.1f})"
+                    f"(|speed| <= {MANUAL_SPEED_FULL_SCALE_MPS:g} m/s, "
+                    f"|steer| <= {math.degrees(full_scale):.1f})"
                 )
         # the board boots with its defaults: upload this unit's stored accelerometer
         # calibration over MAVLink, as its ground station would

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-G0_M_S2 = 9.80665
+from hardware.rover import G0_MPS2
+
+G0_M_S2 = G0_MPS2
 OFFSET_RESIDUAL_MG = 2.0  # +- per axis after a six-position calibration, mg
 SCALE_RESIDUAL = 0.002  # +- per axis, fraction
 CALIBRATIONS = ("six_position", "none")

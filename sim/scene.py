@@ -13,10 +13,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hardware.rover import SHELL_RADIUS_M
 from sim.scenario import Physics, Terrain
 
 MODELS_DIR = Path(__file__).parent / "models"
-SHELL_RADIUS_M = 0.25
 HOLD_SERVO_KP = 8000.0  # N m / rad, ideal validation servo stiffness
 HOLD_SERVO_KV = 300.0  # N m s / rad, its (implicitly integrated) damping
 HOLD_SERVO_KI = 80000.0  # N m / (rad s), its integral gain

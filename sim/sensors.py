@@ -40,7 +40,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-G0_M_S2 = 9.80665  # standard gravity, m/s^2
+from hardware import rover as hw
+
+G0_M_S2 = hw.G0_MPS2  # standard gravity, m/s^2
 GYRO_RANGES_DPS = (250.0, 500.0, 1000.0, 2000.0)  # MPU-6050 FS_SEL settings
 ACCEL_RANGES_G = (2.0, 4.0, 8.0, 16.0)  # MPU-6050 AFS_SEL settings
 _INT16_MIN, _INT16_MAX = -32768, 32767
@@ -232,7 +234,7 @@ def _to_int16(lsb: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------------- Encoder
 @dataclass(frozen=True)
 class EncoderSpec:
-    counts_per_turn: int = 2000  # quadrature counts per motor turn (HEDL 5540: 500 CPT x 4)
+    counts_per_turn: int = hw.ENCODER_COUNTS_PER_TURN  # quadrature counts per motor turn
 
     def __post_init__(self) -> None:
         cpt = self.counts_per_turn

@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from hardware.rover import SHELL_RADIUS_M
 from sim.battery import BatteryPack, PackParams, unit_variation
 from sim.drive import DriveParams
 from sim.native_drive import DriveChainDivergedError, NativeDriveChain, NativeDriveNotBuiltError
 from sim.scenario import Scenario, ScenarioError
-from sim.scene import HOLD_SERVO_KI, HOLD_SERVO_KP, HOLD_SERVO_KV, SHELL_RADIUS_M, build_scene
+from sim.scene import HOLD_SERVO_KI, HOLD_SERVO_KP, HOLD_SERVO_KV, build_scene
 from sim.sensor_suite import SensorBatch, SensorSuite
 from sim.sensors import AdcSpec, ImuSpec
 

@@ -10,9 +10,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from hardware.rover import SHELL_RADIUS_M
 from sim.runner import RunResult, run_scenario
 from sim.scenario import load_scenario, with_timing_scale
-from sim.scene import SHELL_RADIUS_M
 
 
 @dataclass(frozen=True)

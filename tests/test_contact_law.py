@@ -19,8 +19,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from hardware.rover import SHELL_RADIUS_M
 from sim.scenario import Physics, ScenarioError, Terrain
-from sim.scene import MODELS_DIR, SHELL_RADIUS_M, build_scene
+from sim.scene import MODELS_DIR, build_scene
 from sim.sensors import G0_M_S2
 from sim.twin import Twin
 

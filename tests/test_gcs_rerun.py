@@ -23,7 +23,6 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from groundstation.rerun_blueprint import (
-    PENDULUM_COM_M,
     PLOTS,
     SERIES,
     SHELL_RADIUS_M,
@@ -43,6 +42,7 @@ from groundstation.rerun_view import (
     viewer_env,
     web_viewer_url,
 )
+from hardware.rover import PENDULUM_COM_M
 
 RATE_HZ = 25.0
 DURATION_S = 40.0
