@@ -20,6 +20,14 @@ import struct
 from dataclasses import dataclass
 
 from protocol import signing as _signing
+from protocol.frame import (
+    CHECKSUM_LEN,
+    HEADER_LEN_V2,
+    IFLAG_SIGNED,
+    SIGNATURE_LEN,
+    STX_V2,
+    crc_matches,
+)
 
 try:
     from protocol._generated import spherebench as dialect
@@ -30,18 +38,14 @@ except ModuleNotFoundError as exc:  # pragma: no cover - only on a tree never bu
 
 Message = dialect.MAVLink_message
 
-STX = 0xFD
+STX = STX_V2
 """First byte of every MAVLink v2 frame (v1's 0xFE is not spoken on this link)."""
-HEADER_LEN = 10
+HEADER_LEN = HEADER_LEN_V2
 """Bytes from the STX to the end of the message id."""
-CHECKSUM_LEN = 2
-SIGNATURE_LEN = 13
 FRAME_OVERHEAD = HEADER_LEN + CHECKSUM_LEN
 """Bytes of an unsigned frame beyond its payload (12)."""
 MAX_FRAME_LEN = HEADER_LEN + 255 + CHECKSUM_LEN + SIGNATURE_LEN
 """Longest possible frame (280 bytes): the parser never buffers more than this minus one."""
-IFLAG_SIGNED = 0x01
-
 ROVER_SYSTEM_ID = 1
 """System id of the rover (one rover per bench)."""
 ROVER_COMPONENT_ID = dialect.MAV_COMP_ID_AUTOPILOT1
@@ -267,7 +271,7 @@ class MavCodec:
                 frame_len += SIGNATURE_LEN
             if n - pos < frame_len:
                 break
-            if not self._crc_ok(buf, pos, plen, msg_cls):
+            if not crc_matches(buf, pos, HEADER_LEN, msg_cls.crc_extra):
                 self._bad_crc += 1
                 self._reject_stx()
                 pos += 1
@@ -296,13 +300,6 @@ class MavCodec:
 
     def _reject_stx(self) -> None:
         self._garbage_bytes += 1
-
-    @staticmethod
-    def _crc_ok(buf: bytearray, pos: int, plen: int, msg_cls: type[Message]) -> bool:
-        crc_end = pos + HEADER_LEN + plen
-        crc = dialect.x25crc(buf[pos + 1 : crc_end])
-        crc.accumulate(bytes((msg_cls.crc_extra,)))
-        return bool(crc.crc == buf[crc_end] | buf[crc_end + 1] << 8)
 
     def _decode(self, buf: bytearray, pos: int, frame_len: int) -> Message | None:
         try:

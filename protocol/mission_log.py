@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.codec import GCS_SYSTEM_ID, ROVER_SYSTEM_ID
+from protocol.frame import frame_sysid
 from protocol.tlog import TlogRecord, TlogStats, encode_record, read_tlog
 
 FORMAT = "spherebench-mission-log"
@@ -180,7 +181,7 @@ class MissionLogWriter:
             raise MissionLogError(f"{self.path}: the mission log is closed")
         rec = encode_record(t_us, frame)
         self._buf += rec
-        sysid = frame[5] if frame[0] == 0xFD else frame[3]
+        sysid = frame_sysid(frame)
         key = (
             "uplink" if sysid == GCS_SYSTEM_ID
             else "downlink" if sysid == ROVER_SYSTEM_ID

@@ -20,13 +20,20 @@ from dataclasses import dataclass
 from typing import BinaryIO
 
 from protocol.codec import dialect
+from protocol.frame import (
+    CHECKSUM_LEN,
+    HEADER_LEN_V1,
+    HEADER_LEN_V2,
+    STX_V1,
+    STX_V2,
+    crc_matches,
+    frame_length,
+    frame_msgid,
+    frame_sysid,
+)
 
 TIMESTAMP_LEN = 8
-STX_V2 = 0xFD
-STX_V1 = 0xFE
-_V2_HEADER, _V1_HEADER = 10, 6
-_SIG_LEN = 13
-_MIN_RECORD = TIMESTAMP_LEN + _V1_HEADER + 2
+_MIN_RECORD = TIMESTAMP_LEN + HEADER_LEN_V1 + CHECKSUM_LEN
 _TS = struct.Struct(">Q")
 
 
@@ -65,13 +72,12 @@ class TlogRecord:
     @property
     def msgid(self) -> int:
         """The frame's message id."""
-        f = self.frame
-        return f[5] if f[0] == STX_V1 else f[7] | f[8] << 8 | f[9] << 16
+        return frame_msgid(self.frame)
 
     @property
     def sysid(self) -> int:
         """The sender's system id."""
-        return self.frame[3] if self.frame[0] == STX_V1 else self.frame[5]
+        return frame_sysid(self.frame)
 
 
 @dataclass(frozen=True)
@@ -111,37 +117,13 @@ class TlogStats:
         return f"{' and '.join(parts)}; {self.records} good records kept"
 
 
-def _frame_len(buf: bytearray | bytes, p: int) -> int | None:
-    """Length of the frame starting at ``buf[p]`` from its header, or None if ``buf`` does not
-    hold its header yet. 0 when the header itself is impossible (bad STX or incompat flags)."""
-    n = len(buf) - p
-    stx = buf[p]
-    if stx == STX_V2:
-        if n < 3:
-            return None
-        if buf[p + 2] & ~0x01:
-            return 0
-        return _V2_HEADER + buf[p + 1] + 2 + (_SIG_LEN if buf[p + 2] & 0x01 else 0)
-    if stx == STX_V1:
-        if n < 2:
-            return None
-        return _V1_HEADER + buf[p + 1] + 2
-    return 0
-
-
 def _crc_ok(frame: bytes) -> bool | None:
     """True/False: the frame's CRC with its CRC-extra matches / does not; None: unknown id."""
-    if frame[0] == STX_V2:
-        msgid, hdr = frame[7] | frame[8] << 8 | frame[9] << 16, _V2_HEADER
-    else:
-        msgid, hdr = frame[5], _V1_HEADER
-    cls = dialect.mavlink_map.get(msgid)
+    cls = dialect.mavlink_map.get(frame_msgid(frame))
     if cls is None:
         return None
-    plen = frame[1]
-    crc = dialect.x25crc(frame[1 : hdr + plen])
-    crc.accumulate(bytes((cls.crc_extra,)))
-    return crc.crc == frame[hdr + plen] | frame[hdr + plen + 1] << 8
+    hdr = HEADER_LEN_V2 if frame[0] == STX_V2 else HEADER_LEN_V1
+    return crc_matches(frame, 0, hdr, cls.crc_extra)
 
 
 class TlogReader:
@@ -173,7 +155,7 @@ class TlogReader:
         p = 0
         while len(buf) - p >= TIMESTAMP_LEN + 3:
             f = p + TIMESTAMP_LEN
-            flen = _frame_len(buf, f)
+            flen = frame_length(buf, f)
             if flen is None or (flen and len(buf) - f < flen):
                 if not final:
                     break
