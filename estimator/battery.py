@@ -18,9 +18,8 @@ with ``I`` in A (+ = discharge), ``V`` in V, ``C`` in Ah. Where the parameters c
   from a pulse-rest discharge log the user recorded
   (:func:`estimator.battery_calibration.fit_ocv_log`).
 
-The EKF state is ``[SoC, v_rc]``;
-the measurement is the pack voltage. The current is an input (measured, so its noise enters the
-process noise).
+The EKF (``filterpy.kalman.ExtendedKalmanFilter``) state is ``[SoC, v_rc]``; the measurement
+is the pack voltage. The current is an input (measured, so its noise enters the process noise).
 
 Input: what the ground station receives, one SB_MOTORS message per sample (10 Hz):
 ``pack_voltage`` in mV and ``pack_current`` in cA as the firmware scaled its 10-bit ADC codes,
@@ -53,6 +52,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
 
 from estimator import cell_chemistry as chem
 from estimator import energy
@@ -242,8 +242,10 @@ class BatteryEstimator:
         self._t_last: float | None = None
         self.current_offset_a = 0.0
         self._zero_sum, self._zero_n = 0.0, 0
-        self.x = np.zeros(2)
-        self.P = np.zeros((2, 2))
+        self.ekf = ExtendedKalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        self.ekf.x = np.zeros((2, 1))
+        self.ekf.P = np.zeros((2, 2))
+        self.ekf.R = np.array([[params.voltage_sigma_v**2]])
         self.ready = False
         self._soc0 = math.nan
         self._charge_ah = 0.0
@@ -252,6 +254,24 @@ class BatteryEstimator:
         self._critical = Debounce(params.debounce_s)
         self.capacity = CapacityLearner(CapacityParams(prior_ah=params.capacity_ah))
         self.last: BatteryEstimate | None = None
+
+    @property
+    def x(self) -> np.ndarray:
+        """EKF state ``[SoC (0..1), v_rc (V)]``: a writable view of the filter's column."""
+        return self.ekf.x[:, 0]
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self.ekf.x = np.asarray(value, dtype=float).reshape(2, 1)
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 (the Kalman covariance's usual name)
+        """EKF covariance of ``[SoC, v_rc]`` (SoC^2, SoC V, V^2)."""
+        return self.ekf.P
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:  # noqa: N802
+        self.ekf.P = np.asarray(value, dtype=float).reshape(2, 2)
 
     def ocv(self, soc: float) -> float:
         """Pack OCV (V) of the estimator's curve, held at the table ends."""
@@ -327,8 +347,8 @@ class BatteryEstimator:
         soc0 = self.soc_from_ocv(float(rest[:, 0].mean()))
         self._soc0 = soc0
         self.capacity.anchor(soc0, 0.0)
-        self.x = np.array([soc0, 0.0])
-        self.P = np.diag([self.p.initial_soc_sigma**2, 0.05**2])
+        self.ekf.x = np.array([[soc0], [0.0]])
+        self.ekf.P = np.diag([self.p.initial_soc_sigma**2, 0.05**2])
         self.ready = True
         self._t_last = now
 
@@ -337,29 +357,29 @@ class BatteryEstimator:
         a = math.exp(-dt / self._tau) if self._tau > 0.0 else 0.0
         k = dt / (_S_PER_H * self.capacity.capacity_ah)
         self._charge_ah += i * dt / _S_PER_H
-        self.x[0] -= i * k
-        self.x[1] = self.x[1] * a + i * p.r1_ohm * (1.0 - a)
-        f = np.array([[1.0, 0.0], [0.0, a]])
         si = p.current_sigma_a
-        q = np.diag(
+        ekf = self.ekf
+        ekf.F = np.array([[1.0, 0.0], [0.0, a]])
+        ekf.B = np.array([[-k], [p.r1_ohm * (1.0 - a)]])
+        ekf.Q = np.diag(
             [
                 (si * k) ** 2 + p.soc_walk**2 * dt,
                 (si * p.r1_ohm * (1.0 - a)) ** 2 + p.v_rc_walk**2 * dt,
             ]
         )
-        self.P = f @ self.P @ f.T + q
+        ekf.predict(u=i)
 
     def _correct(self, v: float, i: float) -> None:
-        soc, v_rc = self.x
-        h = np.array([self.ocv_slope(soc), -1.0])
-        innov = v - (self.ocv(soc) - i * self.p.r0_ohm - v_rc)
-        ph = self.P @ h
-        s = float(h @ ph) + self.p.voltage_sigma_v**2
-        gain = ph / s
-        self.x = self.x + gain * innov
-        self.x[0] = min(1.0, max(0.0, self.x[0]))
-        ikh = np.eye(2) - np.outer(gain, h)
-        self.P = ikh @ self.P @ ikh.T + np.outer(gain, gain) * self.p.voltage_sigma_v**2
+        self.ekf.update(v, self._voltage_jacobian, self._predicted_voltage, hx_args=(i,))
+        self.ekf.x[0, 0] = min(1.0, max(0.0, self.ekf.x[0, 0]))
+
+    def _voltage_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """d(pack V)/d[SoC, v_rc] at the state column ``x``: ``[[dOCV/dSoC, -1]]``."""
+        return np.array([[self.ocv_slope(x[0, 0]), -1.0]])
+
+    def _predicted_voltage(self, x: np.ndarray, i: float) -> np.ndarray:
+        """Pack voltage (V, 1x1) the model expects at state ``x`` and current ``i`` (A)."""
+        return np.array([[self.ocv(x[0, 0]) - i * self.p.r0_ohm - x[1, 0]]])
 
     def _output(self, now: float, i: float, dt: float) -> BatteryEstimate:
         p = self.p
