@@ -142,7 +142,8 @@ demo: setup
 test: test-deps setup
 	$(UV) run ruff check .
 	$(UV) run ruff format --check .
-	$(UV) run pytest -q
+	$(UV) run lint-imports
+	$(UV) run pytest -q -n 2 --durations=15
 	$(MAKE) --no-print-directory -C firmware test
 	$(MAKE) --no-print-directory -C firmware avr
 	$(MAKE) --no-print-directory -C firmware/gateway test
@@ -151,7 +152,7 @@ test: test-deps setup
 bench: setup
 	$(UV) run spherebench bench sim
 
-# rc_tick's cost on the Arduino Mega, run in simavr (firmware/avr/run_bench.py; JSON line last).
+# rc_tick's cost on the Arduino Mega, run in simavr (firmware_tools/run_bench.py; JSON line last).
 avr-bench: test-deps
 	@$(MAKE) --no-print-directory -C firmware avr-bench
 

@@ -1,4 +1,4 @@
-"""``serial:PORT[@BAUD]``: the real rover through a USB radio gateway (bridge/GATEWAY.md).
+"""``serial:PORT[@BAUD]``: the real rover through a USB radio gateway (docs/gateway.md).
 
 The ground station's bytes are cut into NRF24 payloads of at most 32 bytes (or the smaller
 size the gateway announces), one gateway frame each; the rover's byte stream is the payloads

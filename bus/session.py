@@ -1,6 +1,6 @@
 """Zenoh for spherebench: the key names of one rover and the session every process opens.
 
-Keys of rover ``R`` (DESIGN.md, data path):
+Keys of rover ``R`` (docs/bridge.md, "The keys"):
 
     spherebench/R/gcs/tx           MAVLink frames from the ground station (whole frames per
                                    sample), ground station -> bridge

@@ -87,7 +87,7 @@ RESET_AFTER = 50  # accelerometer samples in a row beyond the gate before a rest
 @dataclass(frozen=True)
 class KalmanParams:
     """Noise model of :class:`PendulumKalman` (tuned on the seeds named in
-    spherebench.bench_estimator.TUNING_SEEDS). Process spectral densities: ``q_pitch_jerk``
+    spherebench.bench.estimator.TUNING_SEEDS). Process spectral densities: ``q_pitch_jerk``
     and ``q_beta_jerk`` (rad^2/s^5), ``q_roll_acc`` and ``q_lat_acc`` (rad^2/s^3),
     ``q_yaw_acc`` (rad^2/s^3), ``q_bias`` (rad^2/s^3, gyro bias random walk). Measurement
     standard deviations: ``gyro_sigma_rps`` (rad/s: white noise plus the +-3 % scale errors at

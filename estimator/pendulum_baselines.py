@@ -11,7 +11,7 @@ then follow from the box's tilt and the encoders' lateral joint angle through th
 as the Kalman filter and the truth (pendulum_inputs.angles_from_box). Between samples the
 attitude is held.
 
-Gains (chosen on the tuning seeds of spherebench.bench_estimator.TUNING_SEEDS, the best of a
+Gains (chosen on the tuning seeds of spherebench.bench.estimator.TUNING_SEEDS, the best of a
 small grid each): Madgwick ``gain`` (beta, rad/s), Mahony ``k_P`` (1/s) and ``k_I`` (1/s^2),
 complementary ``tau_s`` (s).
 """

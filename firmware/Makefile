@@ -6,7 +6,8 @@
 #                    above budget); also rover_core_pcint.elf (encoders on PCINT, not LS7366R)
 #   make avr-sim     the same with the radio on UART0 (build/avr/rover_core_uart0.elf, .hex) and
 #                    build/host/simavr_pty, which runs it in simavr with UART0 on a pty
-#   make avr-sim-cost  its tick cost in simavr, armed over MAVLink through the pty (run_sim.py)
+#   make avr-sim-cost  its tick cost in simavr, armed over MAVLink through the pty
+#                    (firmware_tools/run_sim.py)
 #   make avr-bench   rc_link_rx / rc_tick / rc_link_tx cost on the ATmega2560, driven over
 #                    MAVLink by a ground station on the AVR, measured in simavr (JSON line last)
 CC ?= gcc
@@ -17,7 +18,7 @@ MAVLINK_INC ?= ../build/protocol/c
 CFLAGS_COMMON := -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -isystem $(MAVLINK_INC)
 HOST_CFLAGS := $(CFLAGS_COMMON) -O2 -fPIC
 SRC := src/rc_core.c src/rc_estimator.c src/rc_control.c src/rc_link.c src/rc_link_tx.c
-# The Arduino Mega drivers (avr/drivers, avr/DRIVERS.md): their pure parts (every file but the
+# The Arduino Mega drivers (avr/drivers, docs/drivers.md): their pure parts (every file but the
 # *_avr.c hardware parts) also build into the host tests tests/test_drv_*.c.
 DRV_SRC := $(filter-out %_avr.c,$(wildcard avr/drivers/*.c))
 DRV_HDR := $(wildcard avr/drivers/*.h)
@@ -39,15 +40,15 @@ AVR_LDFLAGS := -Wl,--gc-sections
 AVR_SRC := avr/main.c avr/mavlink_avr.c $(SRC) $(wildcard avr/drivers/*.c)
 AVR_HDR := $(HDR) avr/mavlink_avr.h avr/loop_common.h $(DRV_HDR)
 AVR_RAM_BUDGET_PCT := 50
-# One object per source, each with its -fstack-usage frame sizes (.su) next to it: size_report.py
-# adds them up along the ELF's call graph for the worst-case stack.
+# One object per source, each with its -fstack-usage frame sizes (.su) next to it:
+# firmware_tools/size_report.py adds them up along the ELF's call graph for the worst-case stack.
 AVR_FLIGHT_OBJ := $(patsubst %.c,build/avr/flight/%.o,$(notdir $(AVR_SRC)))
 # the bench: avr/bench_main.c instead of the flight loop (avr/loop_common.h is what they share)
 AVR_BENCH_SRC := avr/bench_main.c $(filter-out avr/main.c,$(AVR_SRC))
 AVR_BENCH_OBJ := $(patsubst %.c,build/avr/bench/%.o,$(notdir $(AVR_BENCH_SRC)))
 AVR_UART0_OBJ := $(patsubst %.c,build/avr/uart0/%.o,$(notdir $(AVR_SRC)))
 SIMAVR_INC ?= /usr/include/simavr
-# SHA-256's block function in AVR assembly (avr/rc_sha256_avr.S; SIGNING.md has its cost),
+# SHA-256's block function in AVR assembly (avr/rc_sha256_avr.S; docs/signing.md has its cost),
 # linked into every AVR image that has rc_link; the two sha256_check programs test it in simavr
 # against hashlib (tests/test_avr_sha256.py), the second with the portable C block function.
 AVR_SHA_OBJ := build/avr/rc_sha256_avr.o
@@ -73,8 +74,8 @@ test: $(patsubst tests/%.c,build/host/%,$(TESTS))
 	@set -e; for t in $^; do echo "== $$t"; ./$$t; done
 
 avr: build/avr/rover_core.elf build/avr/rover_core.hex
-	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
-		--su-dir build/avr/flight
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.size_report $< --mcu $(AVR_MCU) \
+		--ram-budget-pct $(AVR_RAM_BUDGET_PCT) --su-dir build/avr/flight
 
 build/avr/flight/%.o: %.c $(AVR_HDR)
 	@mkdir -p $(dir $@)
@@ -115,11 +116,11 @@ build/host/simavr_pty: avr/simavr_pty.c avr/simavr_board.c avr/simavr_board.h
 		avr/simavr_board.c -o $@ -lsimavr -lutil
 
 avr-sim: build/avr/rover_core_uart0.elf build/avr/rover_core_uart0.hex build/host/simavr_pty
-	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
-		--su-dir build/avr/uart0
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.size_report $< --mcu $(AVR_MCU) \
+		--ram-budget-pct $(AVR_RAM_BUDGET_PCT) --su-dir build/avr/uart0
 
 avr-sim-cost: avr-sim
-	cd .. && $(PYTHON) -m uv run --frozen python firmware/avr/run_sim.py \
+	cd .. && $(PYTHON) -m uv run --frozen python -m firmware_tools.run_sim \
 		--json-out firmware/build/avr/sim_cost.json
 
 # The measurement variant: the same core and link, a harness that plays the ground station and
@@ -132,8 +133,8 @@ build/avr/rover_core_bench.elf: $(AVR_BENCH_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-bench: build/avr/rover_core_bench.elf
-	@$(PYTHON) avr/run_bench.py $< --mcu $(AVR_MCU) --f-cpu $(AVR_F_CPU) \
-		--su-dir build/avr/bench --json-out build/avr/bench.json
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.run_bench $< --mcu $(AVR_MCU) \
+		--f-cpu $(AVR_F_CPU) --su-dir build/avr/bench --json-out build/avr/bench.json
 
 # The drivers wired into a flight loop (avr/drivers/drv_example.c, the reference for main.c's
 # integration): its own program so its size and stack are reported; `make avr` builds it too.
@@ -147,14 +148,14 @@ build/avr/drivers_example.elf: $(AVR_DRVEX_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-drivers: build/avr/drivers_example.elf
-	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
-		--su-dir build/avr/drvex
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.size_report $< --mcu $(AVR_MCU) \
+		--ram-budget-pct $(AVR_RAM_BUDGET_PCT) --su-dir build/avr/drvex
 
 avr: avr-drivers
 .PHONY: avr-drivers
 
 # The flight build on the pin-change encoder decoder instead of the LS7366R counters
-# (-DRC_ENCODERS_PCINT: a bench without the counter board; avr/DRIVERS.md has its 0.40 m/s
+# (-DRC_ENCODERS_PCINT: a bench without the counter board; docs/drivers.md has its 0.40 m/s
 # limit); `make avr` builds it too, so the option cannot rot.
 AVR_PCINT_OBJ := $(patsubst %.c,build/avr/pcint/%.o,$(notdir $(AVR_SRC)))
 
@@ -166,8 +167,8 @@ build/avr/rover_core_pcint.elf: $(AVR_PCINT_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-pcint: build/avr/rover_core_pcint.elf build/avr/rover_core_pcint.hex
-	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
-		--su-dir build/avr/pcint
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.size_report $< --mcu $(AVR_MCU) \
+		--ram-budget-pct $(AVR_RAM_BUDGET_PCT) --su-dir build/avr/pcint
 
 avr: avr-pcint
 .PHONY: avr-pcint
@@ -177,7 +178,7 @@ clean:
 
 include hil/hil.mk
 
-# What MAVLink signing costs on the ATmega2560 (SIGNING.md): avr/signing_bench.c in simavr,
+# What MAVLink signing costs on the ATmega2560 (docs/signing.md): avr/signing_bench.c in simavr,
 # about a minute, not part of `make test`.
 build/avr/signing_bench.elf: avr/signing_bench.c $(SRC) $(HDR) avr/mavlink_avr.c avr/mavlink_avr.h $(AVR_SHA_OBJ) \
 		tests/signing_vectors.h

@@ -1,23 +1,22 @@
-#!/usr/bin/env python3
 """The gateway's flashable ELF alive in simavr: it boots, reports on its UART in the bridge's
 framing and takes the host's frames, with no radio on the SPI bus.
 
     make -C firmware/gateway sim-check
-    python3 -m uv run --frozen python firmware/gateway/sim_check.py \
+    python3 -m uv run --frozen python -m firmware_tools.gateway_sim_check \
         firmware/gateway/build/gateway.elf [--simavr firmware/build/host/simavr_pty]
         [--reports 12] [--timeout 30]
 
 Runs the ELF in simavr_pty as an ATmega328P at 16 MHz (flat out, UART0 on a pty), opens the
 pty as the serial endpoint would (one 0x00 to flush), sends one good PAYLOAD frame and one
 with a broken CRC, and decodes everything the gateway writes with protocol.gateway_framing until
---reports STATUS frames arrived. Checks, from GATEWAY.md and gateway_core.h (never from a
+--reports STATUS frames arrived. Checks, from docs/gateway.md and gateway_core.h (never from a
 previous run): only STATUS frames (no rover on the air), none rejected, sequence numbers
 consecutive, version 1, radio_ok clear (no chip answers), max_payload 32, uptime exactly
 GW_STATUS_PERIOD_MS apart, link_quality 255 (nothing received), and once the host's frames were
 in: host_bad_frames 1 (the broken one) and max_rt 1 (the good one, dropped: no rover heard for
 GW_STALE_MS). Then the bridge's own serial endpoint (bridge/serial_endpoint.py) opens the same
 pty: the gateway must be alive to it, the payload it sends must come back counted in the
-gateway's max_rt, and its RADIO_STATUS must say what GATEWAY.md maps the report to (rssi 255,
+gateway's max_rt, and its RADIO_STATUS must say what docs/gateway.md maps the report to (rssi 255,
 txbuf 100, fixed 0, rxerrors at least max_rt). Prints one JSON line; exits 0 when every check
 holds, 1 when one fails or the gateway never reports (--timeout s of wall time), 2 when the
 ELF or the harness is missing.
@@ -37,12 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[2]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from bridge.endpoint import EndpointContext, make_endpoint  # noqa: E402  (the repo path first)
-from protocol.gateway_framing import (  # noqa: E402
+from bridge.endpoint import EndpointContext, make_endpoint
+from firmware_tools.simavr_pty import HARNESS
+from protocol.gateway_framing import (
     MAX_PAYLOAD,
     STATUS_VERSION,
     FrameDecoder,
@@ -55,7 +51,6 @@ from protocol.gateway_framing import (  # noqa: E402
 
 STATUS_PERIOD_MS = 100
 """GW_STATUS_PERIOD_MS (gateway_core.h)."""
-HARNESS = REPO / "firmware/build/host/simavr_pty"
 
 
 class SimCheckError(Exception):
@@ -124,7 +119,7 @@ def check(seen: Observed, reports: int) -> list[str]:
 
 
 def check_endpoint(st: dict[str, Any]) -> list[str]:
-    """The problems with the serial endpoint's view of the gateway (bridge/GATEWAY.md, "What
+    """The problems with the serial endpoint's view of the gateway (docs/gateway.md, "What
     the ground station sees"): alive, its payload taken and counted, RADIO_STATUS as the
     report says."""
     if not st:

@@ -1,9 +1,9 @@
-#!/usr/bin/env python3
 """Cost of rc_link_rx, rc_tick and rc_link_tx on the ATmega2560, measured by running the bench
 ELF in simavr with a MAVLink ground station on the AVR itself.
 
-    python3 avr/run_bench.py build/avr/rover_core_bench.elf [--su-dir build/avr/bench]
-        [--json-out build/avr/bench.json]
+    make -C firmware avr-bench
+    python3 -m firmware_tools.run_bench firmware/build/avr/rover_core_bench.elf
+        [--su-dir firmware/build/avr/bench] [--json-out firmware/build/avr/bench.json]
 
 The bench firmware (avr/bench_main.c, built with -DRC_AVR_BENCH) packs the ground station's frames
 with the generated MAVLink library (HEARTBEAT 1 Hz, MANUAL_CONTROL 20 Hz, arm every 0.5 s
@@ -29,8 +29,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from size_report import MCUS, stack_bound
+from firmware_tools.size_report import MCUS, stack_bound
 
 MODES = ("calibrating", "disarmed", "armed", "failsafe")
 TIMED = ("rc_link_rx", "rc_tick", "rc_link_tx", "tick_sum")
@@ -107,10 +106,12 @@ def timed(raw: dict, fn: str, f_cpu: int, tick_s: float) -> dict:
 
 
 def modes(bits: int) -> list[str]:
+    """The mode names of a bit set (bit i: MODES[i])."""
     return [m for i, m in enumerate(MODES) if bits & (1 << i)]
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (see the module docstring); returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("elf")
     ap.add_argument("--simavr", default="simavr")

@@ -1,7 +1,8 @@
-#!/usr/bin/env python3
 """Flash, static RAM and worst-case stack of an AVR ELF against the ATmega2560's 256 KB / 8 KB.
 
-    python3 avr/size_report.py build/avr/rover_core.elf [--ram-budget-pct 50] [--su-dir DIR]
+    make -C firmware avr
+    python3 -m firmware_tools.size_report firmware/build/avr/rover_core.elf
+        [--ram-budget-pct 50] [--su-dir DIR]
 
 Flash = .text + .data (the initialisers live in flash), static RAM = .data + .bss + .noinit
 (what avr-size -C calls Program and Data). With --su-dir (the objects' -fstack-usage files) it
@@ -204,6 +205,7 @@ def stack_bound(objdump: str, elf: str, su_dir: Path, pc_bytes: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (see the module docstring); returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("elf")
     ap.add_argument("--mcu", default="atmega2560", choices=sorted(MCUS))

@@ -143,7 +143,7 @@ def quat_pendulum(forward_rad: np.ndarray, lateral_rad: np.ndarray) -> np.ndarra
 
     The product R_-y(forward) R_x(lateral), written out: a point hanging at (0, 0, -l) goes to
     (l cos(lat) sin(fwd), l sin(lat), -l cos(lat) cos(fwd)), so positive forward swings the
-    pendulum towards +x and positive lateral towards +y (DESIGN.md conventions).
+    pendulum towards +x and positive lateral towards +y (docs/twin.md conventions).
     """
     f = 0.5 * np.asarray(forward_rad, dtype=np.float64)
     lat = 0.5 * np.asarray(lateral_rad, dtype=np.float64)

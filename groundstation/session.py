@@ -3,7 +3,7 @@ monotonic clock) and the operator's input and returns the bytes to send; it take
 downlink messages and keeps the rover's state, the link state and a log of events. No
 sockets, no wall clock.
 
-What it sends (as QGroundControl does, /work/shared/REFERENCES.md):
+What it sends (as QGroundControl does, docs/reference.md):
 
 - HEARTBEAT (MAV_TYPE_GCS) at 1 Hz from the first tick;
 - MANUAL_CONTROL at a constant 25 Hz while armed or arming (``manual_control_from``: speed,
@@ -39,7 +39,7 @@ Link state (the rover's HEARTBEAT is 1 Hz, firmware/src/rc_link_tx.c):
   numbers, judged once 20 frames are expected);
 - ``connected`` otherwise.
 
-Signing (``signing_key``, SIGNING.md): every frame sent is signed with the key (link id
+Signing (``signing_key``, docs/signing.md): every frame sent is signed with the key (link id
 ``signing_link_id``; the timestamp starts at ``signing_timestamp``, 10 µs units since
 2015-01-01 UTC read from the wall clock by the caller, and runs on with ``now_s``), and only
 rover frames signed with it and fresh count, except the high-rate streams the rover sends
@@ -58,9 +58,11 @@ from collections import deque
 from dataclasses import dataclass
 
 from estimator.pendulum_inputs import ACCEL_CALIBRATION_PARAMS
-from groundstation.operator_input import OperatorInput
+from groundstation.input.base import OperatorInput
 from groundstation.param_reader import ParamReader
+from groundstation.session_status import SessionEvent, SessionStatus
 from protocol.codec import (
+    FIRMWARE_MODES,
     GCS_COMPONENT_ID,
     GCS_SYSTEM_ID,
     MANUAL_SPEED_FULL_SCALE_MPS,
@@ -95,55 +97,14 @@ FORCE_DISARM = 21196.0
 DEFAULT_LATERAL_LIMIT_RAD = 0.45
 """The firmware's default lateral_max_rad (parameter LAT_MAX), rad."""
 
-LINK_STATES = ("connected", "degraded", "lost")
 _NEUTRAL = OperatorInput(source="none")
 _EPS = 1e-9
-_MODE_NAMES = {
-    k: e.name.removeprefix("SB_FIRMWARE_MODE_").lower()
-    for k, e in dialect.enums["SB_FIRMWARE_MODE"].items()
-    if e.name.startswith("SB_FIRMWARE_MODE_") and e.name != "SB_FIRMWARE_MODE_ENUM_END"
-}
+_MODE_NAMES = dict(enumerate(FIRMWARE_MODES))
 
 
 def _result_name(result: int) -> str:
     entry = dialect.enums["MAV_RESULT"].get(result)
     return entry.name.removeprefix("MAV_RESULT_") if entry is not None else str(result)
-
-
-@dataclass(frozen=True)
-class SessionEvent:
-    """Something the operator should see and the log should keep."""
-
-    t_s: float
-    """When, on the session's clock, s."""
-    level: str
-    """"info", "warning" or "error"."""
-    text: str
-
-
-@dataclass(frozen=True)
-class SessionStatus:
-    """The session's view now, for the screen."""
-
-    link_state: str
-    """One of LINK_STATES."""
-    rover_mode: str | None
-    """Firmware mode from the last rover HEARTBEAT (None before one)."""
-    rover_armed: bool | None
-    """MAV_MODE_FLAG_SAFETY_ARMED of the last rover HEARTBEAT (None before one)."""
-    heartbeat_age_s: float | None
-    """Time since the last rover HEARTBEAT, s."""
-    loss_fraction: float
-    """Rover frames missing over the last LOSS_WINDOW_S (0..1)."""
-    pending_command: str | None
-    """"arm", "disarm", "estop" or "kill" while it waits for its ACK."""
-    rssi: int | None
-    """RADIO_STATUS rssi of the last one seen (None before one)."""
-    remrssi: int | None
-    frames_received: int
-    """Rover frames seen."""
-    frames_missing: int
-    """Rover frames inferred lost from sequence gaps."""
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """The ground station's core: one object that turns downlink bytes into state, estimates,
 telemetry and log records, and operator input into uplink bytes.
 
-No sockets and no wall clock: the caller (groundstation.app over Zenoh, spherebench.replay
+No sockets and no wall clock: the caller (groundstation.app over Zenoh, spherebench.commands.replay
 from a log) passes the bytes and ``now`` (ground time, s, monotonic). Everything it holds is
 optional except the session: a replay has no input, a test may have no view or log.
 
@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from groundstation.operator_input import OperatorInput
+from groundstation.input.base import OperatorInput
 from groundstation.vehicle import VehicleState
 from protocol.codec import ROVER_SYSTEM_ID, MavCodec, split_frames
 
@@ -90,7 +90,7 @@ def _utc(wall_us: int) -> str:
 class StationParts:
     """The optional parts of a ground station (None: not used)."""
 
-    input: Any = None  # groundstation.operator_input.InputSource
+    input: Any = None  # groundstation.input.base.InputSource
     view: Any = None  # groundstation.rerun_view view
     log: Any = None  # protocol.mission_log.MissionLogWriter
     forward: Any = None  # groundstation.mavlink_out.MavlinkOut

@@ -65,7 +65,7 @@ ROVER_UNSIGNED_OK = frozenset(
         dialect.MAVLINK_MSG_ID_RADIO_STATUS,
     }
 )
-"""With signing on, the ground station's `allow_unsigned` (SIGNING.md): the rover's 5-25 Hz
+"""With signing on, the ground station's `allow_unsigned` (docs/signing.md): the rover's 5-25 Hz
 telemetry streams, which the Mega sends unsigned by default (a signature costs it ~6 ms), and
 RADIO_STATUS (from the USB radio gateway, not the rover). HEARTBEAT, SYS_STATUS,
 BATTERY_STATUS, COMMAND_ACK and PARAM_VALUE (mode, arming, battery, acks, parameters) must
@@ -139,7 +139,7 @@ class MavCodec:
     frame it drops only the STX byte and searches again from the next byte, so a good frame
     right behind garbage or a truncated frame is still found.
 
-    Signing (enable_signing, SIGNING.md) off: signed frames (incompat flag 0x01) are delivered
+    Signing (enable_signing, docs/signing.md) off: signed frames (incompat flag 0x01) are delivered
     with their signature unchecked and encode() does not sign. On: encode() signs every frame
     (pymavlink's signer) and feed() delivers only frames signed with our key whose timestamp is
     newer than their stream's last (protocol.signing.SigningState); the others are dropped

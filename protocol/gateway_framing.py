@@ -1,8 +1,10 @@
-"""The USB radio gateway's serial framing (bridge/GATEWAY.md): one NRF24 payload, or one status
+"""The USB radio gateway's serial framing (docs/gateway.md): one NRF24 payload, or one status
 report, per frame.
 
 Pure logic: values in, bytes out (encoders); bytes in, values out (FrameDecoder). No I/O, no
-clock. The gateway sketch (firmware/gateway/gateway_framing.h) is the C mirror of this file.
+clock. The gateway sketch (firmware/gateway/gateway_framing.h) is the C mirror of this file;
+the CRC is pymavlink's and the COBS the cobs package's, so tests/test_serial_gateway_c.py
+checks the C side's hand-written ones against implementations of their own.
 
 A frame on the wire is ``COBS(type, seq, body..., crc_lo, crc_hi) 0x00``:
 
@@ -24,6 +26,9 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, fields
+
+from cobs import cobs
+from pymavlink.generator.mavcrc import x25crc
 
 FRAME_PAYLOAD = 0x01
 """Frame type: one NRF24 payload (host -> gateway: for the rover; gateway -> host: from it)."""
@@ -48,65 +53,28 @@ ROLE_PTX = 1
 """Gateway role: primary transmitter (reserved; the bench's rover is the PTX)."""
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for n in range(256):
-        c = n
-        for _ in range(8):
-            c = (c >> 1) ^ 0x8408 if c & 1 else c >> 1
-        table.append(c)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def crc16_mcrf4xx(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
-    """CRC-16/MCRF4XX of ``data`` (MAVLink's crc_accumulate; check value 0x6F91 for
-    b"123456789")."""
-    t = _CRC_TABLE
-    for b in data:
-        crc = (crc >> 8) ^ t[(crc ^ b) & 0xFF]
-    return crc
+    """CRC-16/MCRF4XX of ``data`` from ``crc`` (pymavlink's x25crc, MAVLink's crc_accumulate;
+    check value 0x6F91 for b"123456789")."""
+    acc = x25crc()
+    acc.crc = crc
+    acc.accumulate(bytes(data))
+    return acc.crc
 
 
 def cobs_encode(raw: bytes | bytearray) -> bytes:
-    """COBS of ``raw`` (no 0x00 in the result; one code byte per 254 data bytes, plus one)."""
-    out = bytearray([0])
-    code_at, code = 0, 1
-    for b in raw:
-        if b == 0:
-            out[code_at] = code
-            code_at, code = len(out), 1
-            out.append(0)
-            continue
-        out.append(b)
-        code += 1
-        if code == 0xFF:
-            out[code_at] = code
-            code_at, code = len(out), 1
-            out.append(0)
-    out[code_at] = code
-    return bytes(out)
+    """COBS of ``raw`` (the cobs package's encoder): no 0x00 in the result, at most one code
+    byte per 254 data bytes, plus one."""
+    return cobs.encode(bytes(raw))
 
 
 def cobs_decode(enc: bytes | bytearray) -> bytes | None:
     """The inverse of cobs_encode, or None when ``enc`` is not a valid COBS encoding (a zero
     byte, or a code byte pointing past the end)."""
-    out = bytearray()
-    i, n = 0, len(enc)
-    while i < n:
-        code = enc[i]
-        if code == 0 or i + code > n:
-            return None
-        block = enc[i + 1 : i + code]
-        if 0 in block:
-            return None
-        out += block
-        i += code
-        if code < 0xFF and i < n:
-            out.append(0)
-    return bytes(out)
+    try:
+        return cobs.decode(bytes(enc))
+    except cobs.DecodeError:
+        return None
 
 
 _STATUS = struct.Struct("<6B7IH")
@@ -117,7 +85,7 @@ class GatewayStatus:
     """The gateway's report (FRAME_STATUS body, 36 bytes little endian, in this field order).
 
     Counters are since the gateway booted, unsigned 32-bit and wrapping (``host_bad_frames``
-    16-bit). Their meaning for the gateway's radio role is in bridge/GATEWAY.md.
+    16-bit). Their meaning for the gateway's radio role is in docs/gateway.md.
     """
 
     version: int = STATUS_VERSION

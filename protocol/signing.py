@@ -1,4 +1,4 @@
-"""MAVLink v2 message signing (SIGNING.md): the check of a signed frame, the timestamp, and the
+"""MAVLink v2 message signing (docs/signing.md): the check of a signed frame, the timestamp, and the
 key file both ends load.
 
 A signed frame carries incompat flag 0x01 and a 13-byte block after its CRC: link id (1 byte),

@@ -1,6 +1,6 @@
-"""On-the-wire size of every message the bench uses, for protocol/README.md.
+"""On-the-wire size of every message the bench uses, for docs/protocol.md.
 
-`python -m protocol.sizes` prints the README's table (a test keeps the two equal). Sizes come
+`python -m protocol.sizes` prints docs/protocol.md's table (a test keeps the two equal). Sizes come
 from the generated code; "typical" is the frame length of the golden vector named in the table
 (tests/data/mavlink_vectors.json), i.e. with the values the bench really sends, after zero
 truncation.
@@ -79,7 +79,7 @@ def _fit(worst: int, typical: int) -> str:
 
 
 def table() -> str:
-    """The README's markdown table."""
+    """The markdown table of docs/protocol.md."""
     frames = {(v["message"], v["label"]): len(v["hex"]) // 2 for v in make_vectors()}
     lines = [
         "| message | id | CRC-extra | way | payload B: base / with extensions | "

@@ -14,7 +14,7 @@
        (firmware parameter lateral_max_rad), + = towards +y (left)
     z, r: unused (0)
     buttons: SB_MANUAL_BUTTON bits
-  Frames: x forward, y left along the main shaft, z up (DESIGN.md).
+  Frames: x forward, y left along the main shaft, z up (docs/twin.md, conventions).
   Message ids: 52500-52599 (not used by any dialect pymavlink ships).
 -->
 <mavlink>
@@ -81,7 +81,7 @@
       <field type="uint8_t" name="mode" enum="SB_FIRMWARE_MODE">Firmware mode after this tick.</field>
     </message>
     <message id="52504" name="SB_PENDULUM">
-      <description>The firmware's estimates of the pendulum and the shell (world frame, DESIGN.md). 20 bytes of payload.</description>
+      <description>The firmware's estimates of the pendulum and the shell (world frame, docs/twin.md). 20 bytes of payload.</description>
       <field type="uint32_t" name="time_boot_ms" units="ms">Time of the estimate since firmware boot.</field>
       <field type="float" name="forward" units="rad">Pendulum-assembly forward angle from the downward vertical (+ = swung towards the heading).</field>
       <field type="float" name="lateral" units="rad">Pendulum lateral angle out of the forward-vertical plane (+ = towards +y).</field>

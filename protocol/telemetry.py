@@ -9,7 +9,7 @@ SYS_STATUS 31, BATTERY_STATUS 36, ATTITUDE 28, RADIO_STATUS 9, COMMAND_LONG 33, 
 and protocol/spherebench.xml (SB_*).
 
 Rates: HEARTBEAT 1 Hz both ways (the MAVLink convention) and MANUAL_CONTROL 25 Hz
-(QGroundControl's default joystick rate), from ../shared/REFERENCES.md; the rover's streams at
+(QGroundControl's default joystick rate), from docs/reference.md; the rover's streams at
 the rates the rover issue set (raw IMUs and encoders at 25 Hz, motors and estimates at 10 Hz,
 controller state at 5 Hz, status at 1 Hz). COMMAND_LONG / COMMAND_ACK (arming) go on demand
 and are not part of the steady load.
@@ -49,13 +49,13 @@ def _s(name: str, payload: int, rate_hz: float, direction: str, source: str) -> 
     return Stream(name, MAVLINK2_OVERHEAD + payload, rate_hz, direction, source)
 
 
-_CONV = "MAVLink convention (REFERENCES.md)"
+_CONV = "MAVLink convention (docs/reference.md)"
 _ROVER = "rover telemetry set (issue 4)"
 
 # The default telemetry set: (message, frame bytes, rate Hz, direction).
 DEFAULT_STREAMS: tuple[Stream, ...] = (
     _s("HEARTBEAT", 9, 1.0, UP, _CONV),
-    _s("MANUAL_CONTROL", 11, 25.0, UP, "QGroundControl default joystick rate (REFERENCES.md)"),
+    _s("MANUAL_CONTROL", 11, 25.0, UP, "QGroundControl default joystick rate (docs/reference.md)"),
     _s("HEARTBEAT", 9, 1.0, DOWN, _CONV),
     _s("SYS_STATUS", 31, 1.0, DOWN, _ROVER),
     _s("BATTERY_STATUS", 36, 1.0, DOWN, _ROVER),

@@ -302,7 +302,7 @@ class FirmwareCore:
         checks_per_tick: int = 0,
         sign_all: bool = False,
     ) -> None:
-        """Turn the link's MAVLink v2 signing on (rc_link_signing_set, SIGNING.md): a 32-byte
+        """Turn the link's MAVLink v2 signing on (rc_link_signing_set, docs/signing.md): a 32-byte
         secret key, our link id (0..255) and our starting timestamp (10 µs units since
         2015-01-01 UTC). From then on only frames signed with ``key`` and fresh are obeyed, at
         most ``checks_per_tick`` signature checks a tick (the rest dropped and counted as

@@ -1,4 +1,4 @@
-"""A USB radio gateway in software: speaks the gateway framing (bridge/GATEWAY.md) on a pty, so
+"""A USB radio gateway in software: speaks the gateway framing (docs/gateway.md) on a pty, so
 the serial endpoint can be tested, and tried by hand, with a real peer on the far side.
 
     ground station -> bridge -> SerialEndpoint --pty--> GatewayEmulator --Nrf24Link--> rover

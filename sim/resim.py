@@ -20,7 +20,7 @@ What to expect: a lockstep log resims to zero departure, frame for frame (the tw
 noise, radio losses and firmware are deterministic for a seed). A live log (paced twin, Zenoh)
 does not: its commands reached the rover after wall-clock delays that are not in the log, so a
 reference step lands a tick or so off and the radio model's losses fall on different packets.
-Measured on four 30 s live demo missions (``python -m spherebench.mission_cli record-live``,
+Measured on four 30 s live demo missions (``python -m spherebench.commands.resim record-live``,
 twin + bridge on loopback, then resim): speed RMS 0 - 0.008 m/s (max 0.04), forward angle
 RMS <= 0.25 deg, lateral <= 0.08 deg, current setpoints RMS <= 0.1 A (single-tick peaks to
 1.2 A), pack voltage <= 0.01 V, heading <= 0.4 deg, spin angle 0.06 - 0.09 rad (integrated:

@@ -1,12 +1,28 @@
 """What a scenario is: the frozen, validated sections ``sim.scenario`` builds from TOML, and the
-piecewise-constant ``Schedule`` of its tables. Values only; parsing and checks live in
-``sim.scenario``.
+piecewise-constant ``Schedule`` of its tables. Each field declares its type, default and the
+values it accepts (``sim.scenario_fields``: pydantic checks them); reading TOML and the checks
+that span fields live in ``sim.scenario`` and ``sim.scenario_checks``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Annotated
+
+from sim.scenario_fields import (
+    PYDANTIC_CONFIG,
+    Flag,
+    Integer,
+    Number,
+    Rows2,
+    Rows3,
+    Text,
+    one_of,
+    rule,
+    timed_rows,
+    within,
+)
 
 TERRAINS = ("flat", "slope", "grid", "step", "ramp")
 DRIVE_MODES = ("open-loop", "hold", "closed-loop")
@@ -14,29 +30,46 @@ DRIVE_MODES = ("open-loop", "hold", "closed-loop")
 # underside then stays below the floor up to the top edge, so no side of it overhangs
 RAMP_SINK_M = 0.05
 RAMP_SLOPE_DEG = 8.0  # ramp: the parser's slope_deg when a ramp scenario does not give one
+TERRAIN_KEYS: dict[str, set[str]] = {
+    "flat": set(),
+    "slope": {"slope_deg"},
+    "grid": {"amplitude", "size"},
+    "step": {"height", "gap"},
+    "ramp": {"slope_deg", "ramp_start", "ramp_length", "plateau_length", "ramp_width",
+             "crest_radius"},
+}  # fmt: skip
+"""The [terrain] keys each kind uses; another one is an error (it would be silently ignored)."""
 
 
 @dataclass(frozen=True)
 class Terrain:
     """Ground under the rover."""
 
-    kind: str = "flat"  # flat | slope | grid | step | ramp
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    kind: Annotated[Text, one_of(TERRAINS)] = "flat"
     # slope, ramp: degrees, positive = uphill towards +x (a ramp scenario without the key gets
     # RAMP_SLOPE_DEG: the firmware climbs 8 deg at 1 m/s, not 15 deg, within its 5 A limit)
-    slope_deg: float = 15.0
-    height: float = 0.02  # step: height above the ground, m
-    gap: float = 0.0  # step: gap between the shell and the step edge at t = 0 along +x, m
-    amplitude: float = 0.2  # grid: peak height of the sinusoid, m
-    size: float = 20.0  # grid: side of the square heightfield, m
+    slope_deg: Annotated[Number, within(-30.0, 30.0, "deg")] = 15.0
+    # step: height above the ground, m
+    height: Annotated[Number, within(0.0, 0.2, "m", above=True)] = 0.02
+    # step: gap between the shell and the step edge at t = 0 along +x, m
+    gap: Annotated[Number, within(0.0, 5.0, "m")] = 0.0
+    amplitude: Annotated[Number, within(0.0, 1.0, "m")] = 0.2  # grid: sinusoid's peak height, m
+    size: Annotated[Number, within(2.0, 200.0, "m")] = 20.0  # grid: square heightfield's side, m
     # ramp: flat floor, then an incline of slope_deg rising towards +x, then a plateau at its
     # top height ramp_length * tan(slope_deg), then a drop back to the floor
-    ramp_start: float = 6.0  # ramp: x of the incline's foot, where it leaves the floor, m
-    ramp_length: float = 4.0  # ramp: horizontal run of the incline, foot to top edge, m
-    plateau_length: float = 20.0  # ramp: run of the plateau along +x after the top edge, m
-    ramp_width: float = 10.0  # ramp: width of incline and plateau across y, centred on y = 0, m
+    # ramp: x of the incline's foot, where it leaves the floor, m
+    ramp_start: Annotated[Number, within(-100.0, 100.0, "m")] = 6.0
+    # ramp: horizontal run of the incline, foot to top edge, m
+    ramp_length: Annotated[Number, within(0.5, 100.0, "m")] = 4.0
+    # ramp: run of the plateau along +x after the top edge, m
+    plateau_length: Annotated[Number, within(0.5, 200.0, "m")] = 20.0
+    # ramp: width of incline and plateau across y, centred on y = 0, m
+    ramp_width: Annotated[Number, within(1.0, 100.0, "m")] = 10.0
     # ramp: radius of the rounded top edge (a cylinder tangent to the incline and the plateau),
     # m; 0 = a sharp edge, which two boxes share and the shell rolls over on two contacts
-    crest_radius: float = 2.0
+    crest_radius: Annotated[Number, within(0.0, 5.0, "m")] = 2.0
 
     @property
     def ramp_top_x(self) -> float:
@@ -68,55 +101,91 @@ class Terrain:
 class Drive:
     """What moves the pendulum: open-loop motor currents, or the ideal validation servo."""
 
-    mode: str = "open-loop"
-    currents: tuple[tuple[float, float, float], ...] = (
-        (0.0, 0.0, 0.0),
-    )  # [t s, motor1 A, motor2 A]
-    hold: tuple[tuple[float, float, float], ...] = ()  # [t s, forward deg, lateral deg]
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    mode: Annotated[Text, one_of(DRIVE_MODES)] = "open-loop"
+    # [t s, motor1 A, motor2 A]
+    currents: Annotated[
+        Rows3, timed_rows(lambda r: abs(r[1]) <= 50 and abs(r[2]) <= 50, "must be within +-50 A")
+    ] = ((0.0, 0.0, 0.0),)
+    hold: Annotated[Rows3, timed_rows()] = ()  # [t s, forward deg, lateral deg]
     # closed-loop: operator references for the C firmware, [t s, speed m/s, lateral deg]
-    reference: tuple[tuple[float, float, float], ...] = ()
-    command_period: float = 0.04  # s between MANUAL_CONTROL frames (QGroundControl: 25 Hz)
-    link_down: tuple[tuple[float, float], ...] = ()  # [t_from, t_to] s: no commands arrive
+    reference: Annotated[
+        Rows3,
+        timed_rows(
+            lambda r: abs(r[1]) <= 5 and abs(r[2]) <= 60,
+            "speeds must be within +-5 m/s and lateral angles within +-60 deg",
+        ),
+    ] = ()
+    # s between MANUAL_CONTROL frames (QGroundControl: 25 Hz)
+    command_period: Annotated[Number, within(0.0, 1.0, "s", above=True)] = 0.04
+    # [t_from, t_to] s: no commands arrive
+    link_down: Annotated[
+        Rows2,
+        rule(
+            lambda rows: all(b > a >= 0 for a, b in rows),
+            "rows must be [t_from, t_to] with 0 <= t_from < t_to",
+        ),
+    ] = ()
 
 
 @dataclass(frozen=True)
 class Physics:
     """Integration and model options."""
 
-    timestep: float = 0.001  # physics step, s
-    tick: float = 0.002  # twin tick (drive chain, battery, sensor sampling), s
-    dissipation: bool = True  # False: no rolling/torsional friction, no joint damping
-    lateral_limit_deg: float = 30.0  # pendulum lateral travel allowed by the main shaft, deg
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    timestep: Annotated[Number, within(0.0001, 0.005, "s")] = 0.001  # physics step, s
+    # twin tick (drive chain, battery, sensor sampling), s: a whole number of timesteps
+    tick: Number = 0.002
+    dissipation: Flag = True  # False: no rolling/torsional friction, no joint damping
+    # pendulum lateral travel allowed by the main shaft, deg
+    lateral_limit_deg: Annotated[Number, within(0.0, 60.0, "deg", above=True)] = 30.0
     # shell-ground torsional (drilling) friction, m: MuJoCo's condim-6 second coefficient, a
     # torque limit of torsional_friction * N inside the elliptic cone (rover.xml's value)
-    torsional_friction: float = 0.005
+    torsional_friction: Annotated[
+        Number,
+        within(0.0001, 0.25, "m", note=" (the shell radius)"),
+    ] = 0.005
+
+
+_HALF_TURN = rule(lambda v: v is None or abs(v) <= 180, "must be within -180..180 deg")
 
 
 @dataclass(frozen=True)
 class Initial:
     """State at t = 0."""
 
-    forward_deg: float | None = None  # pendulum forward angle; None = first hold row, else 0
-    lateral_deg: float | None = None
-    soc: float = 1.0  # battery state of charge, 0..1
-    release_s: float = 0.0  # the shell is held in place (by hand) until this time, s
-    heading_deg: float = 0.0  # heading at t = 0, deg CCW from +x (+x is uphill on a slope)
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    # pendulum forward angle; None = first hold row, else 0
+    forward_deg: Annotated[Number | None, _HALF_TURN] = None
+    lateral_deg: Annotated[Number | None, _HALF_TURN] = None
+    soc: Annotated[Number, within(0.0, 1.0)] = 1.0  # battery state of charge, 0..1
+    # the shell is held in place (by hand) until this time, s (0..duration)
+    release_s: Number = 0.0
+    # heading at t = 0, deg CCW from +x (+x is uphill on a slope)
+    heading_deg: Annotated[Number, _HALF_TURN] = 0.0
 
 
 @dataclass(frozen=True)
 class Sensors:
     """Virtual sensor options."""
 
-    noise: bool = True  # False: ideal sensors (no noise, bias, drift or scale error)
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    noise: Flag = True  # False: ideal sensors (no noise, bias, drift or scale error)
 
 
 @dataclass(frozen=True)
 class Battery:
     """The twin's pack options (sim.battery)."""
 
+    __pydantic_config__ = PYDANTIC_CONFIG
+
     # True: the thesis pack as one unit drawn from the seed (OCV offset, capacity, R0:
     # sim.battery.unit_variation); False: the type's exact values (closed-form tests)
-    unit_variation: bool = True
+    unit_variation: Flag = True
 
 
 RADIO_MODELS = ("nrf24", "ideal")
@@ -126,45 +195,78 @@ RADIO_MODELS = ("nrf24", "ideal")
 class Radio:
     """The air link between the ground station and the rover (drive.mode = "closed-loop")."""
 
-    model: str = "nrf24"  # nrf24: Enhanced ShockBurst model (protocol/nrf24.py); ideal: a pipe
-    air_rate: int = 250_000  # bit/s: 250000, 1000000 or 2000000
-    loss: float = 0.0  # long-run fraction of packets lost on air, 0..0.99
-    mean_burst: float = 1.0  # mean loss burst, packets (1 = independent losses)
-    arc: int = 15  # auto-retransmit count, 0..15
-    ard_us: float = 1500.0  # auto-retransmit delay, 250..4000 us in 250 us steps
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    # nrf24: Enhanced ShockBurst model (protocol/nrf24.py); ideal: a pipe
+    model: Annotated[Text, one_of(RADIO_MODELS)] = "nrf24"
+    # bit/s: 250000, 1000000 or 2000000
+    air_rate: Annotated[
+        Integer,
+        rule(
+            lambda v: v in (250_000, 1_000_000, 2_000_000),
+            "must be 250000, 1000000 or 2000000 bit/s, got {v}",
+        ),
+    ] = 250_000
+    # long-run fraction of packets lost on air, 0..0.99 (with bursts: sim.scenario_checks)
+    loss: Annotated[Number, within(0.0, 1.0)] = 0.0
+    # mean loss burst, packets (1 = independent losses)
+    mean_burst: Annotated[Number, rule(lambda v: v >= 1.0, "must be >= 1, got {v}")] = 1.0
+    arc: Annotated[Integer, within(0, 15)] = 15  # auto-retransmit count, 0..15
+    # auto-retransmit delay, 250..4000 us in 250 us steps
+    ard_us: Annotated[
+        Number,
+        rule(
+            lambda v: 1 <= round(v / 250.0) <= 16 and abs(v / 250.0 - round(v / 250.0)) < 1e-9,
+            "must be 250..4000 us in steps of 250 us, got {v}",
+        ),
+    ] = 1500.0
+
+
+def _calibrations() -> tuple[str, ...]:
+    from sim.imu_calibration import CALIBRATIONS  # numpy: asked only when a scenario is checked
+
+    return tuple(CALIBRATIONS)
 
 
 @dataclass(frozen=True)
 class Firmware:
     """The C firmware core in the loop (drive.mode = "closed-loop")."""
 
-    tick: float = 0.01  # control period, s (a whole number of twin ticks)
-    params: tuple[tuple[str, float], ...] = ()  # overrides of the core's parameter table
-    # MAVLink signing key file for the core's link (SIGNING.md; spherebench keygen), "" = off.
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    # control period, s (a whole number of twin ticks)
+    tick: Annotated[Number, within(0.001, 0.1, "s")] = 0.01
+    # overrides of the core's parameter table, (name, value) sorted by name
+    params: tuple[tuple[Text, Number], ...] = ()
+    # MAVLink signing key file for the core's link (docs/signing.md; spherebench keygen), "" = off.
     # The path only: the scenario is published and logged, the key never is.
-    signing_key_file: str = ""
+    signing_key_file: Text = ""
     # The Mega's timing in the loop (sim/mega_timing.py): 1 = the flight image, 2 = every delay
     # doubled (margin), 0 = the ideal instantaneous loop. The parts, each at its datasheet or
     # simavr value by default: MPU-6050 DLPF_CFG, sample-to-setpoint time, ESCON set-value lag.
-    timing_scale: float = 1.0
+    timing_scale: Annotated[Number, within(0.0, 10.0, note=" (1 = the Mega, 0 = no delays)")] = 1.0
     # The box accelerometer's stored per-unit calibration (sim/imu_calibration.py):
     # "six_position" = the twin unit's offsets and sensitivities within the procedure's
     # residual, "none" = the datasheet nominals (a unit nobody calibrated).
-    accel_calibration: str = "six_position"
-    dlpf_cfg: int = 3
-    compute_delay_s: float = 0.0053
-    escon_tau_s: float = 0.000512
+    accel_calibration: Annotated[Text, one_of(_calibrations, quoted=True)] = "six_position"
+    dlpf_cfg: Annotated[
+        Integer, rule(lambda v: 0 <= v <= 6, "must be an MPU-6050 DLPF_CFG 0..6, got {v}")
+    ] = 3
+    compute_delay_s: Annotated[Number, within(0.0, 0.05, "s")] = 0.0053
+    escon_tau_s: Annotated[Number, within(0.0, 0.05, "s")] = 0.000512
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A complete, validated scenario."""
 
-    duration: float
-    seed: int = 1
-    name: str = ""
-    description: str = ""
-    trace_period: float = 0.01  # s between trace rows
+    __pydantic_config__ = PYDANTIC_CONFIG
+
+    duration: Annotated[Number, rule(lambda v: v > 0, "must be > 0 s, got {given}")]  # s
+    seed: Annotated[Integer, rule(lambda v: v >= 0, "must be >= 0, got {v}")] = 1
+    name: Text = ""
+    description: Text = ""
+    trace_period: Number = 0.01  # s between trace rows (a whole number of twin ticks)
     terrain: Terrain = field(default_factory=Terrain)
     drive: Drive = field(default_factory=Drive)
     physics: Physics = field(default_factory=Physics)

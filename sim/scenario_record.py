@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import typing
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,36 +28,30 @@ def scenario_record(scenario: Scenario, toml_path: Path | None = None) -> dict[s
     return rec
 
 
-def _tuples(v: Any) -> Any:
-    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ValueError(f"{where} is not a table")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{where} has unknown field {unknown[0]!r} (a newer spherebench?)")
-    kw = {}
-    for name, value in data.items():
-        t = hints[name]
-        kw[name] = (
-            _build(t, value, f"{where}.{name}") if dataclasses.is_dataclass(t) else _tuples(value)
-        )
-    return cls(**kw)
+def _what_is_wrong(err: Mapping[str, Any]) -> str:
+    """One pydantic error of a record's fields as a line naming the field."""
+    loc = tuple(str(part) for part in err["loc"])
+    where = ".".join(("scenario", *loc))
+    if err["type"] == "unexpected_keyword_argument":
+        owner = ".".join(("scenario", *loc[:-1]))
+        return f"{owner} has unknown field {loc[-1]!r} (a newer spherebench?)"
+    if err["type"] in ("dataclass_type", "dataclass_exact_type"):
+        return f"{where} is not a table"
+    return f"{where}: {err['msg']}"
 
 
 def scenario_from_record(rec: dict[str, Any], src: str) -> Scenario:
     """The ``Scenario`` a ``scenario_record`` describes (MissionLogError naming ``src`` when it
-    does not describe one)."""
+    does not describe one: an unknown field, a wrong type or a value the scenario file would
+    refuse)."""
+    from pydantic import ValidationError
+
+    from sim.scenario_fields import scenario_adapter
+
+    if not isinstance(rec, dict) or "fields" not in rec:
+        raise MissionLogError(f"{src}: bad scenario in the sidecar: scenario has no 'fields'")
     try:
-        if not isinstance(rec, dict) or "fields" not in rec:
-            raise ValueError("scenario has no 'fields'")
-        return _build(Scenario, rec["fields"], "scenario")
-    except (ValueError, TypeError) as exc:
-        raise MissionLogError(f"{src}: bad scenario in the sidecar: {exc}") from None
-
-
-# --- reading ------------------------------------------------------------------------------
+        return scenario_adapter().validate_python(rec["fields"])
+    except ValidationError as exc:
+        first = _what_is_wrong(exc.errors()[0])
+        raise MissionLogError(f"{src}: bad scenario in the sidecar: {first}") from None

@@ -5,7 +5,7 @@ What the bridge publishes on ``spherebench/<rover>/twin/up`` is queued (thread-s
 Zenoh callback) and handed to the rover at its next ``to_rover``; what the rover sends is
 published on ``.../twin/down``. While it is open, the link holds the liveliness token
 ``.../twin/alive`` that tells the bridge a twin is there. Wrap it in sim.air_link.AirLink to
-put the twin behind the modelled NRF24 link (spherebench.live does).
+put the twin behind the modelled NRF24 link (spherebench.commands.twin does).
 
 A thin adapter: Zenoh only, no simulation. ``now`` (simulated seconds) is passed through to
 nobody: bytes arrive when Zenoh delivers them, and the live runner paces simulated time to

@@ -1,9 +1,12 @@
-"""Files a person or a script reads after a run: the CSV trace and the PNG plot."""
+"""What a command leaves for a person or a script: the CSV trace, the PNG plot, and its report
+printed as JSON or as text."""
 
 from __future__ import annotations
 
 import csv
+import json
 import math
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -93,3 +96,18 @@ def finite_json(value: object) -> object:
     if isinstance(value, list | tuple):
         return [finite_json(v) for v in value]
     return value
+
+
+def emit(
+    report: dict,
+    as_json: bool,
+    lines: Iterable[str] | None = None,
+    drop: Iterable[str] = ("lines",),
+) -> None:
+    """Print a command's report: as indented JSON (non-finite numbers as null, without the
+    keys in ``drop``) when ``as_json``, else its text ``lines`` (default ``report["lines"]``)."""
+    if as_json:
+        gone = set(drop)
+        print(json.dumps(finite_json({k: v for k, v in report.items() if k not in gone}), indent=2))
+    else:
+        print("\n".join(report["lines"] if lines is None else lines))

@@ -1,26 +1,11 @@
-"""For the simavr tests: firmware/avr/run_sim.py loaded as a module (it is a script in the
-firmware tree, not a package), and the firmware's make targets built on demand."""
+"""For the simavr tests: the firmware's make targets built on demand (the harness itself is
+firmware_tools.simavr_pty)."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
-import sys
-from pathlib import Path
 
-FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("avr_run_sim", FIRMWARE / "avr/run_sim.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["avr_run_sim"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-run_sim = _load()
+from firmware_tools.simavr_pty import FIRMWARE
 
 
 def make_firmware(*targets: str) -> None:

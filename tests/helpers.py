@@ -1,4 +1,4 @@
-"""Shared helpers: build scenarios in code, compute the closed forms of DESIGN.md from the
+"""Shared helpers: build scenarios in code, compute the closed forms of docs/twin.md from the
 model's own masses."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ def scenario(**raw: object) -> Scenario:
 
 def com_offset_m() -> float:
     """System COM offset a (m) below the centre with the pendulum hanging straight down,
-    computed by MuJoCo from the model's masses (DESIGN.md: a = (m_p l_p - m_e l_e) / M)."""
+    computed by MuJoCo from the model's masses (docs/twin.md: a = (m_p l_p - m_e l_e) / M)."""
     model = build_scene(Terrain(kind="flat"), Physics()).model
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

@@ -4,7 +4,7 @@ firmware/avr/sha256_check.c hashes messages of every length from 0 to 200 bytes 
 longer ones (every padding case: 55/56/63/64 bytes, one to five blocks), made by a xorshift32
 generator repeated here, and prints each full digest. Built twice: on the assembly block
 function the flight firmware links, and on the portable C one; both must equal hashlib, and
-the hash of a signature's input must fit the tick budget SIGNING.md derives (simavr counts
+the hash of a signature's input must fit the tick budget docs/signing.md derives (simavr counts
 cycles exactly: not a wall-clock timing); the speed-up over the C is printed
 (`pytest tests/test_avr_sha256.py -s`).
 """
@@ -19,6 +19,8 @@ from pathlib import Path
 import pytest
 
 from .avr_sim import make_firmware
+
+pytestmark = pytest.mark.avr
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ELFS = {"asm": "build/avr/sha256_check.elf", "c": "build/avr/sha256_check_c.elf"}
@@ -64,8 +66,9 @@ def test_avr_sha256_equals_hashlib_for_every_length(runs: dict[str, str], impl: 
 
 
 SIGNATURE_BUDGET_CYCLES = 75_000
-"""SIGNING.md: one check plus the armed worst rc_tick path (~84 k cycles) fits the 160 000-cycle
-tick when a signature's hash costs under this. simavr counts cycles exactly (no wall clock)."""
+"""docs/signing.md: one check plus the armed worst rc_tick path (~84 k cycles) fits the
+160 000-cycle tick when a signature's hash costs under this. simavr counts cycles exactly (no wall
+clock)."""
 
 
 def test_avr_sha256_signature_hash_fits_the_tick_budget(runs: dict[str, str]) -> None:

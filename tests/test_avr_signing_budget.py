@@ -1,4 +1,4 @@
-"""MAVLink signing within the ATmega2560's 10 ms tick (SIGNING.md "Cost on the Arduino Mega").
+"""MAVLink signing within the ATmega2560's 10 ms tick (docs/signing.md "Cost on the Arduino Mega").
 
 firmware/avr/signing_bench.c runs in simavr: one signature check of ours, one of another key's,
 one over the budget, then 2 s of armed ticks (rc_link_rx + rc_tick + rc_link_tx, timed with
@@ -21,6 +21,8 @@ import pytest
 from protocol.nrf24 import LinkConfig
 
 from .avr_sim import make_firmware
+
+pytestmark = pytest.mark.avr
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ELF = "build/avr/signing_bench.elf"

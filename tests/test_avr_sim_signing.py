@@ -23,12 +23,15 @@ from pathlib import Path
 import pytest
 
 from bridge.endpoint import EndpointContext, make_endpoint
+from firmware_tools import simavr_pty
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, ROVER_UNSIGNED_OK, MavCodec, dialect
 from protocol.signing import TIMESTAMP_UNITS_PER_S, SigningClock, load_key_file, timestamp_at
 from spherebench.cli import main
 
-from .avr_sim import make_firmware, run_sim
+from .avr_sim import make_firmware
 from .test_sign_eeprom import crc8_by_division, hex_to_image
+
+pytestmark = pytest.mark.avr
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 WAIT_S = 30.0  # generous: waits end as soon as the event is seen; no timing is asserted
@@ -141,7 +144,7 @@ def flown(provisioned):
     """Boot 1 from the provisioned EEPROM: strangers, then our arm and disarm; the EEPROM
     dumped at exit; what was sent and seen."""
     d, key, _ = provisioned
-    sim = run_sim.SimavrPty(
+    sim = simavr_pty.SimavrPty(
         speed=1.0, stats_period_s=0.25, eeprom_in=d / "eeprom.bin", eeprom_out=d / "after.bin"
     ).start()
     pty = Pty(sim.pty, key)
@@ -183,7 +186,7 @@ def flown(provisioned):
 
         # Phase B: our signed ground station arms it; the unsigned stranger keeps disarming.
         # Ours: one signed frame per 40 ms (a HEARTBEAT a second, else MANUAL_CONTROL), the arm
-        # beside it: two in a tick at most, the command held for the next (SIGNING.md budget).
+        # beside it: two in a tick at most, the command held for the next (docs/signing.md budget).
         beat = [0]
 
         def ours_and_unsigned():
@@ -294,7 +297,7 @@ def test_a_reboot_from_the_saved_eeprom_signs_beyond_the_saved_timestamp(provisi
     saved = newest_record(flown["after"])
     assert saved is not None
     (d / "reboot.bin").write_bytes(flown["after"])
-    sim = run_sim.SimavrPty(speed=1.0, stats_period_s=0.25, eeprom_in=d / "reboot.bin").start()
+    sim = simavr_pty.SimavrPty(speed=1.0, stats_period_s=0.25, eeprom_in=d / "reboot.bin").start()
     pty = Pty(sim.pty, key)
     try:
         hb = pty.pump(lambda: pty.of("HEARTBEAT"), WAIT_S)  # nothing sent: the rover's own clock
@@ -316,7 +319,7 @@ def test_a_damaged_key_record_boots_with_signing_off(provisioned):
     bad = bytearray(image)
     bad[10] ^= 0x01  # one key bit: the CRC no longer matches
     (d / "bad.bin").write_bytes(bytes(bad))
-    sim = run_sim.SimavrPty(speed=1.0, stats_period_s=0.25, eeprom_in=d / "bad.bin").start()
+    sim = simavr_pty.SimavrPty(speed=1.0, stats_period_s=0.25, eeprom_in=d / "bad.bin").start()
     ep = make_endpoint(f"serial-raw:{sim.pty}", EndpointContext("avr-sign-test"))
     ep.open()
     rx = MavCodec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
@@ -343,7 +346,7 @@ def test_the_harness_refuses_a_bad_eeprom_image_in_one_line(build, tmp_path):
         (["--eeprom-in"], "without its value"),
     ):
         r = subprocess.run(
-            [str(run_sim.HARNESS), str(run_sim.ELF), *args],  # getopt_long permutes
+            [str(simavr_pty.HARNESS), str(simavr_pty.ELF), *args],  # getopt_long permutes
             capture_output=True, text=True, timeout=30,
         )  # fmt: skip
         assert r.returncode == 2, (args, r.stderr)

@@ -21,11 +21,14 @@ import pytest
 
 from bridge.core import Bridge
 from bus.session import free_loopback_ports as free_ports
+from firmware_tools import simavr_pty
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.telemetry import DEFAULT_STREAMS, DOWN
 
-from .avr_sim import make_firmware, run_sim
+from .avr_sim import make_firmware
 from .zenoh_helpers import Gcs, ep, peer, wait_for
+
+pytestmark = pytest.mark.avr
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 ROVER = "avr1"
@@ -72,7 +75,7 @@ def field(tmp_path_factory):
     """simavr (UART0 pty) <- bridge (serial-raw endpoint, listens) <- ground station."""
     make_firmware("build/avr/rover_core_uart0.elf", "build/host/simavr_pty")
     link = tmp_path_factory.mktemp("avr") / "ttyAVR"
-    sim = run_sim.SimavrPty(speed=1.0, stats_period_s=0.25, link=link).start()
+    sim = simavr_pty.SimavrPty(speed=1.0, stats_period_s=0.25, link=link).start()
     (port,) = free_ports(1)
     bs = peer(listen=(ep(port),))
     gs = peer(connect=(ep(port),))
@@ -232,12 +235,12 @@ def test_the_tick_cost_is_counted_in_cycles_against_the_period_by_the_firmware(f
         lambda s: bool(s.get("by_mode")) and s["by_mode"].get("armed", {}).get("n", 0) > 50, WAIT_S
     )
     assert st is not None, "no armed ticks in the firmware's own statistics"
-    cost = run_sim.tick_cost(st)
+    cost = simavr_pty.tick_cost(st)
     assert cost["period_cycles"] == 160_000  # 10 ms at 16 MHz
     # the tick timer (Timer4) against simavr's cycle count: one tick per 10 ms of AVR time
     later = sim.wait(lambda s: s["sim_s"] >= st["sim_s"] + 1.0 and bool(s.get("by_mode")), WAIT_S)
     assert later is not None
-    ticks = run_sim.tick_cost(later)["ticks"] - cost["ticks"]
+    ticks = simavr_pty.tick_cost(later)["ticks"] - cost["ticks"]
     assert abs(ticks - 100 * (later["sim_s"] - st["sim_s"])) <= 1.0
     armed = cost["by_mode"]["armed"]["cycles"]
     assert 0 < armed["min"] <= armed["mean"] <= armed["max"] < cost["period_cycles"]
@@ -249,11 +252,11 @@ def test_the_harness_refuses_a_missing_firmware_or_a_bad_option_in_one_line(tmp_
         ["make", "--no-print-directory", "-C", str(FIRMWARE), "build/host/simavr_pty"],
         capture_output=True, check=True, timeout=120,
     )  # fmt: skip
-    harness = str(run_sim.HARNESS)
+    harness = str(simavr_pty.HARNESS)
     for args, needle in (
         ([str(tmp_path / "nope.elf")], "make -C firmware avr-sim"),
-        (["-s", "-1", str(run_sim.ELF)], "bad -s"),
-        (["-q", str(run_sim.ELF)], "unknown option"),
+        (["-s", "-1", str(simavr_pty.ELF)], "bad -s"),
+        (["-q", str(simavr_pty.ELF)], "unknown option"),
     ):
         r = subprocess.run([harness, *args], capture_output=True, text=True, timeout=30)
         assert r.returncode == 2, (args, r.stderr)
@@ -272,11 +275,11 @@ def test_tick_cost_summarises_the_firmwares_counts_against_the_period():
             "armed": {"n": 1, "min": 80_000, "max": 80_000, "sum": 80_000},
         },
     }  # fmt: skip
-    cost = run_sim.tick_cost(stats)
+    cost = simavr_pty.tick_cost(stats)
     assert cost["ticks"] == 5
     assert cost["by_mode"]["calibrating"]["cycles"] == {"min": 10, "mean": 25.0, "max": 40}
     assert cost["by_mode"]["armed"]["pct_of_period"]["mean"] == 50.0
     assert cost["by_mode"]["armed"]["ms"]["max"] == 5.0  # 80 000 cycles at 16 MHz
     assert cost["all"]["cycles"] == {"min": 10, "mean": 80_100 / 5, "max": 80_000}
     with pytest.raises(ValueError, match="rc_loop_stats"):
-        run_sim.tick_cost({**stats, "by_mode": None})
+        simavr_pty.tick_cost({**stats, "by_mode": None})

@@ -27,7 +27,7 @@ from estimator.energy import budget
 from protocol.codec import MavCodec, dialect
 from sim.battery import BatteryPack, PackParams, unit_variation
 from sim.sensors import AdcModel, AdcSpec
-from spherebench.bench_battery import simulated_ocv_test
+from spherebench.bench.battery import simulated_ocv_test
 
 PACK = PackParams()
 _FITS: dict[PackParams, OcvFit] = {}

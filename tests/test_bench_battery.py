@@ -1,4 +1,4 @@
-"""``spherebench bench battery`` (spherebench/bench_battery.py) on a short twin mission."""
+"""``spherebench bench battery`` (spherebench/bench/battery.py) on a short twin mission."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from estimator.battery import nominal_current_a
 from estimator.battery_calibration import calibrate, format_calibration
 from sim.battery import PackParams
 from sim.scenario import Scenario, load_scenario
-from spherebench.bench_battery import (
+from spherebench.bench.battery import (
     TARGET_REMAINING_ERROR_MIN,
     TARGET_REMAINING_ERROR_PCT_LIGHT,
     TARGET_SOC_ERROR_PCT,

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from protocol.nrf24 import LinkConfig
-from spherebench.bench_bridge import RATE_TARGET_X, modelled_air_time_s
+from spherebench.bench.bridge import RATE_TARGET_X, modelled_air_time_s
 from spherebench.cli import main
 
 
@@ -23,6 +23,7 @@ def test_air_time_of_a_command_is_its_ack_payload_transactions_plus_the_replys_p
     assert fast < modelled_air_time_s(44, 14, cfg) / 3
 
 
+@pytest.mark.live
 def test_bench_bridge_routes_10x_the_telemetry_and_times_every_command(capsys):
     code = main(["bench", "bridge", "--seconds", "0.6", "--commands", "40", "--json"])
     report = json.loads(capsys.readouterr().out)

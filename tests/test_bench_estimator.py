@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from spherebench.bench_estimator import (
+from spherebench.bench.estimator import (
     HELD_OUT_SEEDS,
     TARGET_BASELINE_RATIO,
     TARGET_MAX_DEG,
@@ -37,7 +37,7 @@ def test_the_mission_loses_telemetry_frames(report: dict) -> None:
 def test_kalman_meets_the_issue_targets_on_a_held_out_seed(report: dict) -> None:
     # the max away from failsafe stops: whether the lossy link's random bursts set one off
     # depends on every frame sent before (the radio's draws), and the braking's 50 deg swing
-    # is the one case the max target is known to miss (README); RMS is over every row
+    # is the one case the max target is known to miss (docs/benchmarks.md); RMS is over every row
     k = report["filters"]["kalman"]
     best = min(report["filters"][b]["rms_deg"] for b in ("madgwick", "mahony", "complementary"))
     assert k["rms_deg"] <= TARGET_RMS_DEG
@@ -58,7 +58,7 @@ def test_failsafe_rows_are_those_of_the_stop_and_its_settling() -> None:
 
 def test_plain_tilt_filters_are_fooled_by_the_rovers_accelerations(report: dict) -> None:
     for name in ("madgwick", "mahony", "complementary"):
-        assert report["filters"][name]["max_deg"] > 3.0  # REFERENCES.md: degrees of error
+        assert report["filters"][name]["max_deg"] > 3.0  # docs/reference.md: degrees of error
 
 
 def test_cli_json_has_the_issue_keys(capsys: pytest.CaptureFixture[str]) -> None:
@@ -88,6 +88,7 @@ def test_cli_names_a_missing_scenario_file(
     assert "nope.toml" in err and "\n" not in err
 
 
+@pytest.mark.slow
 def test_random_missions_report_worst_median_and_p95(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["bench", "estimator", "--random", "2", "--first-seed", "1000", "--json"])
     out = json.loads(capsys.readouterr().out)

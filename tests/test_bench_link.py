@@ -14,7 +14,7 @@ import pytest
 
 from protocol.nrf24 import MAX_PAYLOAD, LinkConfig
 from protocol.telemetry import DEFAULT_STREAMS, DOWN, ON_DEMAND, UP, load_bytes_per_s
-from spherebench.bench_link import bench_link
+from spherebench.bench.link import bench_link
 from spherebench.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def test_frame_bytes_are_12_plus_the_dialects_payload():
     sizes = _payload_sizes()
     for s in DEFAULT_STREAMS + ON_DEMAND:
         assert s.frame_bytes == 12 + sizes[s.name], s.name
-    # REFERENCES.md: HEARTBEAT 21 B and MANUAL_CONTROL 23 B on the wire, ATTITUDE 40 B
+    # docs/reference.md: HEARTBEAT 21 B and MANUAL_CONTROL 23 B on the wire, ATTITUDE 40 B
     wire = {(s.name, s.frame_bytes) for s in DEFAULT_STREAMS}
     assert {("HEARTBEAT", 21), ("MANUAL_CONTROL", 23), ("ATTITUDE", 40)} <= wire
     # every custom message fits one NRF24 packet, as the dialect promises

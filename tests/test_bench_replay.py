@@ -16,7 +16,7 @@ from rerun.chunk import RrdReader
 from groundstation.station import DISPLAY_PERIOD_S
 from protocol.codec import GCS_SYSTEM_ID, MavCodec
 from protocol.tlog import read_tlog
-from spherebench.bench_replay import ABLATIONS, TARGET_X, bench_replay, log_downlink
+from spherebench.bench.replay import ABLATIONS, TARGET_X, bench_replay, log_downlink
 from spherebench.cli import main
 
 MINUTES = 1.0

@@ -1,4 +1,4 @@
-"""``spherebench bench soak`` (spherebench/bench_soak.py): a 1.5-minute soak's report is
+"""``spherebench bench soak`` (spherebench/bench/soak.py): a 1.5-minute soak's report is
 consistent, and its frame accounting catches a frame lost after the radio."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from protocol.codec import MavCodec, split_frames
 from protocol.nrf24 import GilbertElliott, LinkConfig, Nrf24Link
 from sim.firmware import default_params
 from sim.scenario import load_scenario
-from spherebench.bench_soak import BOOT_S, run_soak
+from spherebench.bench.soak import BOOT_S, run_soak
+from spherebench.bench.soak_figures import FrameLedger, memory_growth_pct, stop_after_cut
 from spherebench.cli import main
-from spherebench.soak_figures import FrameLedger, memory_growth_pct, stop_after_cut
 
 MINUTES = 1.5
 

@@ -4,35 +4,23 @@ SIGTERM."""
 
 from __future__ import annotations
 
-import select
 import signal
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from bus.session import free_loopback_ports as free_ports
 
+from .processes import first_line, spawn
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.live
+
 ROVER = "cli1"
-
-
-def spawn(*args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "spherebench", *args],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-
-
-def first_line(proc: subprocess.Popen, timeout_s: float = 10.0) -> str:
-    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
-    assert ready, f"no output within {timeout_s} s"
-    return proc.stdout.readline()
+FIRST_LINE_S = 10.0
+"""How long a process may take to print its first line (s)."""
 
 
 def stop(proc: subprocess.Popen, sig: int, timeout_s: float = 2.0) -> tuple[int, float, str]:
@@ -62,10 +50,10 @@ def test_twin_and_bridge_processes_route_survive_a_killed_twin_and_stop_cleanly(
         "--listen", ep(p_bridge), "--connect", ep(p_twin),
     )  # fmt: skip
     procs += [twin, bridge]
-    line = first_line(twin)
+    line = first_line(twin, FIRST_LINE_S)
     assert f"rover {ROVER}" in line and f"listening on {ep(p_twin)}" in line, line
     assert "multicast scouting off" in line
-    line = first_line(bridge)
+    line = first_line(bridge, FIRST_LINE_S)
     assert "endpoint twin" in line and ep(p_bridge) in line and ep(p_twin) in line, line
     gs = peer(connect=(ep(p_bridge),))
     try:
@@ -85,7 +73,7 @@ def test_twin_and_bridge_processes_route_survive_a_killed_twin_and_stop_cleanly(
 
         twin = spawn(*twin_args)
         procs.append(twin)
-        first_line(twin)
+        first_line(twin, FIRST_LINE_S)
         t1 = time.monotonic()
         back = gcs.wait_status(lambda s: s["peer_alive"], 3.0, after_s=t1)
         assert back is not None, "the bridge did not pick the new twin up"
@@ -140,6 +128,6 @@ def test_sigint_before_the_twin_is_built_still_exits_0(procs):
     (port,) = free_ports(1)
     p = spawn("twin", "--rover", ROVER, "--listen", ep(port))
     procs.append(p)
-    first_line(p)
+    first_line(p, FIRST_LINE_S)
     rc, took, rest = stop(p, signal.SIGINT)
     assert rc == 0 and took < 2.0, (rc, took, rest)

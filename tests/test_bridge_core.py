@@ -16,9 +16,11 @@ from bridge.endpoint import ACCEPTED_FORMS
 from bus.session import free_loopback_ports as free_ports
 from protocol.codec import dialect
 from sim.scenario import load_scenario
-from spherebench.live import LiveTwin
+from spherebench.commands.twin import LiveTwin
 
 from .zenoh_helpers import Gcs, ep, peer, wait_for
+
+pytestmark = pytest.mark.live
 
 ROVER = "bench1"
 RATE = 10.0  # x real time: the firmware's 1 s calibration takes 0.1 s of the test

@@ -55,6 +55,7 @@ def test_pacer_maps_sim_time_to_wall_time_and_gives_up_lost_time():
             Pacer(bad, clock)
 
 
+@pytest.mark.live
 def test_run_live_follows_the_wall_clock_at_the_rate():
     sc = load_scenario("demo")
     ground = NullGround()
@@ -71,6 +72,7 @@ def test_run_live_follows_the_wall_clock_at_the_rate():
     assert s["link"]["radio"]["down"]["delivered"] > 0
 
 
+@pytest.mark.live
 def test_run_live_returns_promptly_on_stop():
     sc = load_scenario("demo")
     stop = threading.Event()

@@ -11,7 +11,9 @@ import sys
 
 import pytest
 
-from spherebench.cli import MODULE_COMMANDS, build_parser
+from spherebench.bench import BENCHES
+from spherebench.cli import COMMANDS as MODULE_COMMANDS
+from spherebench.cli import build_parser
 
 
 def _helps(p: argparse.ArgumentParser) -> dict[str, str]:
@@ -23,6 +25,15 @@ def test_the_top_level_help_lists_every_command_with_its_modules_own_help():
     full, top = _helps(build_parser()), _helps(build_parser(""))
     assert top == full
     assert set(MODULE_COMMANDS) <= set(full)
+
+
+def test_bench_help_lists_every_benchmark_with_its_modules_own_help():
+    def bench_helps(p: argparse.ArgumentParser) -> dict[str, str]:
+        sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+        return _helps(sub.choices["bench"])
+
+    assert bench_helps(build_parser("bench", "")) == bench_helps(build_parser("bench"))
+    assert set(bench_helps(build_parser("bench"))) == set(BENCHES)
 
 
 @pytest.mark.parametrize("command", sorted(MODULE_COMMANDS))

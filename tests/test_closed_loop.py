@@ -12,10 +12,21 @@ import pytest
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from sim.sil import ARM_RETRY_S
+from spherebench.commands.targets import ROWS
 
 from .helpers import R, scenario, slope_hold_angle_deg
 
 SEEDS = (1, 2, 3)
+
+
+def _bounds(scenario_name: str) -> dict[str, float]:
+    """The bounds of ``scenario_name``'s row of the target table (``spherebench targets``), by
+    check name, e.g. {"rise s": 2.0, ...}."""
+    return {c.name: c.bound for _, name, checks in ROWS if name == scenario_name for c in checks}
+
+
+STEP_1MPS = _bounds("speed_step_1mps")
+STEP_2P5MPS = _bounds("speed_step_2p5mps")
 
 
 def _run(name: str, seed: int, **physics: float):
@@ -28,33 +39,38 @@ def _run(name: str, seed: int, **physics: float):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_speed_step_1mps_beats_the_thesis_targets(seed):
     m = _run("speed_step_1mps", seed).summary["metrics"]
-    assert m["rise_time_s"] <= 2.0
-    assert m["settling_time_s"] <= 4.0
-    assert m["overshoot_pct"] <= 3.0
-    assert m["pendulum_swing_deg"] <= 2.0
+    assert m["rise_time_s"] <= STEP_1MPS["rise s"]
+    assert m["settling_time_s"] <= STEP_1MPS["settle s"]
+    assert m["overshoot_pct"] <= STEP_1MPS["overshoot %"]
+    assert m["pendulum_swing_deg"] <= STEP_1MPS["swing deg p-p"]
     assert abs(m["steady_state_error"]) < 0.02
 
 
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", ["speed_step_2p5mps", "speed_step_minus_2p5mps"])
 def test_speed_step_2p5mps_both_ways_meets_targets(name, seed):
-    m = _run(name, seed).summary["metrics"]
-    assert m["rise_time_s"] <= 3.0
-    assert m["settling_time_s"] <= 6.0
-    assert m["overshoot_pct"] <= 4.0
+    m, target = _run(name, seed).summary["metrics"], _bounds(name)
+    assert m["rise_time_s"] <= target["rise s"]
+    assert m["settling_time_s"] <= target["settle s"]
+    assert m["overshoot_pct"] <= target["overshoot %"]
 
 
 def test_targets_hold_with_2ms_physics_too():
     m = _run("speed_step_2p5mps", 2, timestep=0.002, tick=0.002).summary["metrics"]
-    assert m["rise_time_s"] <= 3.0 and m["settling_time_s"] <= 6.0 and m["overshoot_pct"] <= 4.0
+    t = STEP_2P5MPS
+    assert (
+        m["rise_time_s"] <= t["rise s"]
+        and m["settling_time_s"] <= t["settle s"]
+        and m["overshoot_pct"] <= t["overshoot %"]
+    )
 
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_lateral_step_at_standstill_settles_without_wobble(seed):
     r = _run("lateral_step_10deg", seed)
-    lat = r.summary["metrics"]["lateral_step"]
-    assert lat["settling_time_s"] <= 3.0
-    assert lat["overshoot_pct"] <= 5.0
+    lat, target = r.summary["metrics"]["lateral_step"], _bounds("lateral_step_10deg")
+    assert lat["settling_time_s"] <= target["settle s"]
+    assert lat["overshoot_pct"] <= target["overshoot %"]
     tr = r.trace
     tail = tr["t"] > tr["t"][-1] - 3.0
     assert np.abs(tr["roll_rate_deg_s"][tail]).max() < 1.0  # the shell has stopped rocking
@@ -65,7 +81,7 @@ def test_lateral_step_at_standstill_settles_without_wobble(seed):
 def test_circle_radius_is_steady_over_60s(seed):
     r = _run("circle_minus_1mps_minus_10deg", seed)
     m = r.summary["metrics"]
-    assert m["turn_radius_std_m"] <= 0.2
+    assert m["turn_radius_std_m"] <= _bounds("circle_minus_1mps_minus_10deg")["radius std m"]
     tr = r.trace
     last = tr["t"] >= tr["t"][-1] - 60.0
     turned = np.unwrap(np.radians(tr["heading_deg"][last]))
@@ -76,16 +92,19 @@ def test_circle_radius_is_steady_over_60s(seed):
 
 def test_tightest_steady_turn_is_below_the_thesis_0_68m():
     m = _run("tightest_turn", 1).summary["metrics"]
-    assert R < m["turn_radius_m"] < 0.68
+    assert R < m["turn_radius_m"] < _bounds("tightest_turn")["radius m"]
     assert m["turn_radius_std_m"] < 0.05
 
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_holds_still_on_8deg_slope_at_the_static_pendulum_angle(seed, a_m):
     r = _run("slope_hold_8deg_closed_loop", seed)
-    m = r.summary["metrics"]
-    assert m["time_to_still_s"] is not None and m["time_to_still_s"] <= 10.0
-    assert m["final_forward_deg"] == pytest.approx(slope_hold_angle_deg(8.0, a_m), abs=1.5)
+    m, target = r.summary["metrics"], _bounds("slope_hold_8deg_closed_loop")
+    assert m["time_to_still_s"] is not None and m["time_to_still_s"] <= target["still after s"]
+    hold_deg = slope_hold_angle_deg(8.0, a_m)
+    assert m["final_forward_deg"] == pytest.approx(
+        hold_deg, abs=target["|pendulum - asin(R sin a / a)| deg"]
+    )
     tr = r.trace
     held = tr["t"] < 1.5  # the operator's hand holds the shell while the firmware boots
     assert np.abs(tr["x"][held]).max() < 2e-3
@@ -179,7 +198,12 @@ def _step_over_radio(**radio: float):
 def test_commands_and_telemetry_get_through_bursty_loss(loss):
     r = _step_over_radio(loss=loss, mean_burst=4.0)
     m, link = r.summary["metrics"], r.summary["link"]
-    assert m["rise_time_s"] <= 2.0 and m["settling_time_s"] <= 4.0 and m["overshoot_pct"] <= 3.0
+    t = STEP_1MPS
+    assert (
+        m["rise_time_s"] <= t["rise s"]
+        and m["settling_time_s"] <= t["settle s"]
+        and m["overshoot_pct"] <= t["overshoot %"]
+    )
     assert link["armed_at_s"] < 1.5
     assert link["radio"]["down"]["retried"] > 0  # the loss really happened
     ideal = _step_over_radio(loss=0.0)

@@ -1,4 +1,4 @@
-"""The shell-ground contact law (README "The contact law"): MuJoCo's elliptic cone, in which
+"""The shell-ground contact law (docs/twin.md "The contact law"): MuJoCo's elliptic cone, in which
 sliding, torsion and rolling share one friction budget, with the torsional coefficient a
 scenario key. Every expectation is closed-form, from the model's masses and the coefficients:
 

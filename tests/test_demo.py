@@ -6,12 +6,12 @@ import json
 
 import pytest
 
-from groundstation.script_input import load_script
+from groundstation.input.script import load_script
 from protocol.mission_log import MissionLog
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from sim.scene import ramp_rest_height
-from spherebench.demo import SCENARIO, SCRIPT, run_demo
+from spherebench.commands.demo import SCENARIO, SCRIPT, run_demo
 
 SHORT = """
 duration = 9.0
@@ -22,6 +22,8 @@ disarm = [8.6]
 """
 
 
+@pytest.mark.live
+@pytest.mark.slow
 def test_the_demo_writes_its_log_recording_summary_and_plot(tmp_path):
     script = tmp_path / "short.toml"
     script.write_text(SHORT)

@@ -27,12 +27,11 @@ from sim.scenario import load_scenario
 from sim.sensors import ImuSpec
 from sim.sil import GroundLink
 from sim.twin import Twin
-from spherebench.bench_battery import simulated_ocv_test
+from spherebench.bench.battery import simulated_ocv_test
 
 PACK = PackParams(cell_capacity_ah=0.175)
 CUTOFF_V = PACK.cells_series * PACK.ocv_cell_v[0]
 """The pack's cut-off: its empty point, 3.2 V per cell (SoC 0 of the OCV table)."""
-FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
 
 
 class RecordingEstimator:
@@ -97,7 +96,9 @@ def _mode_time(res: RunResult, mode: str, after: float = 0.0) -> float | None:
 
 
 @pytest.fixture(scope="module")
-def figures(run: tuple[RunResult, StationTap, RecordingEstimator]) -> dict[str, Any]:
+def figures(
+    run: tuple[RunResult, StationTap, RecordingEstimator], fault_figures_dir: Path
+) -> dict[str, Any]:
     res, tap, _ = run
     tr = res.trace
     armed = _mode_time(res, "armed")
@@ -124,8 +125,7 @@ def figures(run: tuple[RunResult, StationTap, RecordingEstimator]) -> dict[str, 
         ),
     }
     print("\nbattery run-down:", json.dumps(fig, indent=1))
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    (FIGURES / "battery.json").write_text(json.dumps(fig, indent=2) + "\n")
+    (fault_figures_dir / "battery.json").write_text(json.dumps(fig, indent=2) + "\n")
     return fig
 
 

@@ -8,24 +8,23 @@
 - the ground station killed while the rover drives: the firmware's failsafe brakes it to a
   stop and disarms it (seen by a second listener on gcs/rx and twin/truth).
 
-Each prints its figure and writes it under out/faults/. Times here are wall-clock (these are
-live processes); the bounds carry the periods they depend on, the lockstep tests
-(test_fault_radio_loss.py) hold the exact ones.
+Each prints its figure and writes it to the session's fault_figures_dir (pytest's temporary
+folder). Times here are wall-clock (these are live processes); the bounds carry the periods they
+depend on, the lockstep tests (test_fault_radio_loss.py) hold the exact ones.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import select
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from bus.session import CONNECT_RETRY_MS, Keys
 from bus.session import free_loopback_ports as free_ports
@@ -34,31 +33,19 @@ from groundstation.session import LINK_LOST_S
 from protocol.mission_log import MissionLog
 from sim.firmware import default_params
 from sim.scenario import load_scenario
-from spherebench.demo import loopback_twin_and_bridge
+from spherebench.commands.demo import loopback_twin_and_bridge
 
+from .processes import first_line, spawn
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 
-ROOT = Path(__file__).resolve().parents[1]
-FIGURES = ROOT / "out" / "faults"
+pytestmark = [pytest.mark.live, pytest.mark.slow]
+
 SCRIPT = """
 duration = {duration}
 reference = [[0.0, 0.0, 0.0], [2.0, {speed}, 0.0]]
 enable = [[1.6, {duration}]]
 arm = [1.5]
 """
-
-
-def spawn(*args: str, cwd: Path = ROOT) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "spherebench", *args],
-        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-
-
-def first_line(proc: subprocess.Popen, timeout_s: float = 15.0) -> str:
-    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
-    assert ready, f"no output within {timeout_s} s"
-    return proc.stdout.readline()
 
 
 class Lines:
@@ -81,10 +68,10 @@ class Lines:
         return self.first(needle, after)
 
 
-def _figure(name: str, fig: dict) -> None:
+def _figure(name: str, fig: dict, folder: Path) -> None:
+    """Print figure ``name`` and write it as ``folder``/NAME.json."""
     print(f"\n{name}: {json.dumps(fig)}")
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    (FIGURES / f"{name}.json").write_text(json.dumps(fig, indent=2) + "\n")
+    (folder / f"{name}.json").write_text(json.dumps(fig, indent=2) + "\n")
 
 
 def _kill(procs: list[subprocess.Popen]) -> None:
@@ -94,7 +81,9 @@ def _kill(procs: list[subprocess.Popen]) -> None:
         p.communicate()
 
 
-def test_bridge_restart_is_survived_and_a_killed_twin_shows_link_lost(tmp_path: Path) -> None:
+def test_bridge_restart_is_survived_and_a_killed_twin_shows_link_lost(
+    tmp_path: Path, fault_figures_dir: Path
+) -> None:
     rover = "fault1"
     p_twin, p_bridge = free_ports(2)
     bridge_args = ("bridge", "--rover", rover, "--endpoint", "twin",
@@ -157,7 +146,7 @@ def test_bridge_restart_is_survived_and_a_killed_twin_shows_link_lost(tmp_path: 
         "gcs_link_restored_after_bridge_back_s": restored - t_back,
         "gcs_link_lost_after_twin_kill_s": twin_lost - t_twin,
     }
-    _figure("bridge_restart_twin_kill", fig)
+    _figure("bridge_restart_twin_kill", fig, fault_figures_dir)
     # the log's hole is the outage: it starts at the kill, and is no longer than the outage,
     # Zenoh's connect retry period and a second
     assert abs(down[during][k] - kill_s) < 1.0
@@ -168,7 +157,9 @@ def test_bridge_restart_is_survived_and_a_killed_twin_shows_link_lost(tmp_path: 
     assert fig["gcs_link_lost_after_twin_kill_s"] <= LINK_LOST_S + 0.5
 
 
-def test_a_killed_ground_station_leaves_the_rover_stopped_by_its_failsafe(tmp_path: Path) -> None:
+def test_a_killed_ground_station_leaves_the_rover_stopped_by_its_failsafe(
+    tmp_path: Path, fault_figures_dir: Path
+) -> None:
     rover = "fault2"
     speed = 1.0
     (tmp_path / "s.toml").write_text(SCRIPT.format(duration=60.0, speed=speed))
@@ -216,7 +207,7 @@ def test_a_killed_ground_station_leaves_the_rover_stopped_by_its_failsafe(tmp_pa
     fig = {"speed_at_kill_mps": speed, "failsafe_heartbeat_after_s": failsafe_s,
            "still_after_s": still_s, "disarmed_heartbeat_after_s": disarmed_s,
            "distance_m": dist}  # fmt: skip
-    _figure("gcs_killed", fig)
+    _figure("gcs_killed", fig, fault_figures_dir)
     # the rover's own HEARTBEAT (1 Hz) said failsafe, then disarmed; it stood still before
     assert failsafe_s is not None and failsafe_s < disarmed_s
     assert still_s < disarmed_s <= bound_s + 1.0

@@ -14,13 +14,11 @@ from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from sim.scene import rolling_mass_kg
 from sim.twin import Twin
-from spherebench.soak_figures import StopFigures, stop_after_cut, stop_bounds
-
-FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
+from spherebench.bench.soak_figures import StopFigures, stop_after_cut, stop_bounds
 
 
 @pytest.fixture(scope="module")
-def stop() -> tuple[StopFigures, dict[str, float]]:
+def stop(fault_figures_dir: Path) -> tuple[StopFigures, dict[str, float]]:
     sc = load_scenario("fault_radio_loss_2p5mps")
     res = run_scenario(sc)
     tr = res.trace
@@ -39,8 +37,7 @@ def stop() -> tuple[StopFigures, dict[str, float]]:
     print(f"\nradio loss at {s.speed_at_cut:.2f} m/s: failsafe after {s.failsafe_s:.2f} s, "
           f"still after {s.still_s:.2f} s, disarmed after {s.disarmed_s:.2f} s, "
           f"{s.distance_m:.2f} m to stop (closed form >= {d_min:.2f} m)")  # fmt: skip
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    (FIGURES / "radio_loss.json").write_text(json.dumps(fig, indent=2) + "\n")
+    (fault_figures_dir / "radio_loss.json").write_text(json.dumps(fig, indent=2) + "\n")
     return s, bounds
 
 

@@ -10,14 +10,19 @@ import json
 import time
 from pathlib import Path
 
+import pytest
+
 from bridge.serial_endpoint import ALIVE_S
 
 from .test_serial_bridge import field  # noqa: F401  (the fixture: gateway pty <- bridge <- gcs)
 
-FIGURES = Path(__file__).resolve().parents[1] / "out" / "faults"
+pytestmark = pytest.mark.live
 
 
-def test_unplugged_gateway_is_picked_up_again_and_the_times_are_reported(field) -> None:  # noqa: F811
+def test_unplugged_gateway_is_picked_up_again_and_the_times_are_reported(
+    field,  # noqa: F811
+    fault_figures_dir: Path,
+) -> None:
     emu, _, gcs = field
     t0 = time.monotonic()
     emu.unplug()
@@ -34,8 +39,7 @@ def test_unplugged_gateway_is_picked_up_again_and_the_times_are_reported(field) 
         "reconnects": back[1]["endpoint_status"]["reconnects"],
     }
     print(f"\nserial gateway: {json.dumps(fig)}")
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    (FIGURES / "serial_gateway.json").write_text(json.dumps(fig, indent=2) + "\n")
+    (fault_figures_dir / "serial_gateway.json").write_text(json.dumps(fig, indent=2) + "\n")
     assert fig["reconnects"] == 1
     # alive means CRC-valid frames within ALIVE_S: that is as late as "gone" can be said
     assert fig["reported_gone_after_s"] <= ALIVE_S + 0.5

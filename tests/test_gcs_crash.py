@@ -10,9 +10,13 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from protocol.mission_log import MissionLog
 from sim.scenario import load_scenario
-from spherebench.demo import loopback_twin_and_bridge
+from spherebench.commands.demo import loopback_twin_and_bridge
+
+pytestmark = pytest.mark.live
 
 ROVER = "crash1"
 SCRIPT = """

@@ -11,10 +11,12 @@ import json
 import signal
 import threading
 
-from groundstation.keyboard import QUIT_CONFIRM_S, KeyboardState
+import pytest
+
+from groundstation.input.keyboard import QUIT_CONFIRM_S, KeyboardState
 from sim.scenario import load_scenario
 from spherebench.cli import main
-from spherebench.demo import loopback_twin_and_bridge
+from spherebench.commands.demo import loopback_twin_and_bridge
 
 ROVER = "gcsexit"
 # arms at 2 s and drives at 0.6 m/s with the dead-man held for the rest of the script: only
@@ -48,6 +50,8 @@ def _fly_and_interrupt(tmp_path, extra: list[str]) -> tuple[int, dict, str]:
     return code, json.loads(out.getvalue()), err.getvalue()
 
 
+@pytest.mark.live
+@pytest.mark.slow
 def test_ctrl_c_brings_a_driving_rover_to_a_stop_and_disarms_it_before_exiting(tmp_path):
     code, summary, err = _fly_and_interrupt(tmp_path, [])
     assert code == 0
@@ -57,6 +61,8 @@ def test_ctrl_c_brings_a_driving_rover_to_a_stop_and_disarms_it_before_exiting(t
     assert "gcs: rover stopped and disarmed" in err
 
 
+@pytest.mark.live
+@pytest.mark.slow
 def test_leave_armed_leaves_it_to_the_rovers_failsafe(tmp_path):
     code, summary, err = _fly_and_interrupt(tmp_path, ["--leave-armed"])
     assert code == 0

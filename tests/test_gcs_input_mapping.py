@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from groundstation.input_mapping import (
+from groundstation.input.mapping import (
     DEFAULT_MAPPING,
     MappingError,
     load_mapping,

@@ -10,10 +10,10 @@ import os
 
 import pytest
 
-from groundstation.input_mapping import DEFAULT_MAPPING, load_mapping
-from groundstation.joystick import JoystickInput, NoJoystickError, init_sdl_headless
-from groundstation.operator_input import InputError, open_input
-from groundstation.sdl_virtual import VirtualJoystick, bundled_sdl
+from groundstation.input import InputError, open_input
+from groundstation.input.joystick import JoystickInput, NoJoystickError, init_sdl_headless
+from groundstation.input.mapping import DEFAULT_MAPPING, load_mapping
+from groundstation.input.sdl_virtual import VirtualJoystick, bundled_sdl
 
 
 def _expected(raw: float, deadband: float, expo: float, invert: bool, full: float) -> float:

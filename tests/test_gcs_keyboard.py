@@ -11,7 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from groundstation.keyboard import (
+from groundstation.input import InputError
+from groundstation.input.keyboard import (
     ESC_TIMEOUT_S,
     LATERAL_STEP_DEG,
     SPEED_STEP_MPS,
@@ -19,7 +20,6 @@ from groundstation.keyboard import (
     KeyboardState,
     KeyDecoder,
 )
-from groundstation.operator_input import InputError
 
 
 def _type(master: int, slave: int, keys: bytes) -> None:

@@ -20,7 +20,7 @@ from protocol.codec import MavCodec
 from protocol.mission_log import MissionLog
 from sim.scenario import load_scenario
 from spherebench.cli import main
-from spherebench.demo import loopback_twin_and_bridge
+from spherebench.commands.demo import loopback_twin_and_bridge
 
 ROVER = "gcs1"
 TWIN_DURATION_S = 4.0  # the twin's scenario says 4 s; the scripted mission flies 9
@@ -82,6 +82,7 @@ def mission(tmp_path_factory):
     return tmp, json.loads(out.read_text()), path
 
 
+@pytest.mark.live
 def test_the_scripted_mission_arms_drives_and_disarms(mission):
     _, s, _ = mission
     texts = [e["text"] for e in s["events"]]
@@ -92,6 +93,7 @@ def test_the_scripted_mission_arms_drives_and_disarms(mission):
     assert 0.6 < s["top_speed_mps"] < 1.0  # 0.8 m/s asked for
 
 
+@pytest.mark.live
 def test_dead_reckoned_distance_matches_the_twins_path(mission):
     _, s, path = mission
     travelled = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
@@ -99,6 +101,7 @@ def test_dead_reckoned_distance_matches_the_twins_path(mission):
     assert s["distance_m"] == pytest.approx(travelled, rel=0.1)
 
 
+@pytest.mark.live
 def test_the_pendulum_estimate_is_scored_against_the_twins_truth(mission):
     _, s, _ = mission
     est = s["estimator"]
@@ -106,6 +109,7 @@ def test_the_pendulum_estimate_is_scored_against_the_twins_truth(mission):
     assert est["rms_deg"] < 1.0 and est["max_deg"] < 3.0
 
 
+@pytest.mark.live
 def test_the_log_holds_both_directions_with_manual_control_at_25_hz(mission):
     tmp, s, _ = mission
     log = MissionLog.open(tmp / "m.tlog")
@@ -121,6 +125,7 @@ def test_the_log_holds_both_directions_with_manual_control_at_25_hz(mission):
     assert (tmp / "m.rrd").stat().st_size > 10_000
 
 
+@pytest.mark.live
 def test_replay_of_the_log_gives_the_same_picture(mission, capsys):
     tmp, live, _ = mission
     capsys.readouterr()
@@ -133,6 +138,7 @@ def test_replay_of_the_log_gives_the_same_picture(mission, capsys):
     assert r["battery"]["charge_used_ah"] == pytest.approx(live["battery"]["charge_used_ah"])
 
 
+@pytest.mark.live
 def test_replay_from_a_time_skips_what_came_before(mission, capsys):
     tmp, live, _ = mission
     capsys.readouterr()
@@ -167,6 +173,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, expected, capsys, tmp_path):
     assert expected in err and "\n" not in err and "Traceback" not in err
 
 
+@pytest.mark.live
 def test_the_live_mission_resimulates_as_the_same_flight(mission, capsys):
     tmp, _, _ = mission
     capsys.readouterr()
@@ -179,6 +186,7 @@ def test_the_live_mission_resimulates_as_the_same_flight(mission, capsys):
     assert all(s["coverage"] >= 0.95 for s in r["signals"].values() if s["n_recorded"])
 
 
+@pytest.mark.live
 def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsys):
     tmp, _, _ = mission
     capsys.readouterr()
@@ -186,6 +194,7 @@ def test_a_firmware_change_shows_in_the_resim_of_the_live_mission(mission, capsy
     assert code == 1
 
 
+@pytest.mark.live
 def test_an_outside_gcs_on_mavlink_out_sees_the_rover_and_its_position(mission):
     from pymavlink.dialects.v20 import common
 
@@ -200,6 +209,7 @@ def test_an_outside_gcs_on_mavlink_out_sees_the_rover_and_its_position(mission):
     assert pos and pos[-1].x == pytest.approx(s["position_m"][0], abs=0.1)
 
 
+@pytest.mark.live
 def test_the_missions_rerun_recording_holds_the_plots_the_station_showed(mission):
     from rerun.chunk import RrdReader
 
@@ -217,6 +227,7 @@ def test_the_missions_rerun_recording_holds_the_plots_the_station_showed(mission
     assert any(p.startswith("/world/rover") for p in counts)
 
 
+@pytest.mark.live
 def test_a_fast_replay_never_starts_a_web_server_only_to_quit(mission, capsys, monkeypatch):
     tmp, _, _ = mission
     monkeypatch.delenv("DISPLAY", raising=False)

@@ -250,7 +250,7 @@ def test_pose_transforms_put_shell_and_pendulum_where_the_closed_form_says(missi
         top = Rotation.from_quat(roll[i][2][0]).apply([0.0, 0.0, SHELL_RADIUS_M])
         r = SHELL_RADIUS_M
         np.testing.assert_allclose(top, [r * math.sin(pitch), 0, r * math.cos(pitch)], atol=1e-6)
-        # pendulum centre of mass: forward swings it to +x, lateral to +y (DESIGN.md)
+        # pendulum centre of mass: forward swings it to +x, lateral to +y (docs/twin.md)
         com = Rotation.from_quat(pend[i][2][0]).apply([0.0, 0.0, -PENDULUM_COM_M])
         ell = PENDULUM_COM_M
         want = [
@@ -486,6 +486,7 @@ def pull_from_proxy(url: str, path: Path, entity: str, want_rows: int = 100) -> 
 
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the pulled file is still open
+@pytest.mark.live
 def test_served_web_viewer_answers_on_loopback_with_analytics_off(tmp_path):
     out = io.StringIO()
     view = open_view(
@@ -527,6 +528,7 @@ def test_served_web_viewer_answers_on_loopback_with_analytics_off(tmp_path):
     assert len(got) == 100
 
 
+@pytest.mark.live
 def test_viewer_that_cannot_bind_its_port_is_a_one_line_error():
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
@@ -545,6 +547,7 @@ def test_throughput_bench_writes_the_same_samples_batched_and_per_sample():
     assert rep["samples"] == 75 * 12 + 3 * 4  # 3 transforms + 9 series per tick, 4 slow at 1 Hz
 
 
+@pytest.mark.live
 def test_native_viewer_that_cannot_open_a_window_is_a_one_line_error(monkeypatch):
     # a real `rerun` native viewer child with no display: it listens, then fails on the window
     monkeypatch.delenv("DISPLAY", raising=False)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from groundstation.operator_input import open_input
-from groundstation.script_input import SCRIPTS_DIR, ScriptError, ScriptInput, parse_script
+from groundstation.input import open_input
+from groundstation.input.script import SCRIPTS_DIR, ScriptError, ScriptInput, parse_script
 
 SCRIPT = """
 duration = 10.0

@@ -10,8 +10,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from groundstation.operator_input import OperatorInput
-from groundstation.script_input import ScriptInput
+from groundstation.input.base import OperatorInput
+from groundstation.input.script import ScriptInput
 from groundstation.session import (
     FORCE_DISARM,
     LINK_LOST_S,

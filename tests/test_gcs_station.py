@@ -13,7 +13,7 @@ from groundstation.app import status_line
 from groundstation.session import GcsSession
 from groundstation.station import DISPLAY_PERIOD_S, GroundStation, StationParts
 from protocol.tlog import read_tlog
-from spherebench.gcs_cli import battery_estimator, pendulum_filter
+from spherebench.commands.gcs import battery_estimator, pendulum_filter
 
 GOLDEN = Path(__file__).parent / "data" / "demo_4s.tlog"
 """The firmware core's downlink in the offline SIL (4 s of the demo scenario)."""
@@ -98,7 +98,7 @@ def test_the_ground_battery_estimator_takes_the_benchs_divider_calibration(tmp_p
 
 
 def test_the_status_line_labels_what_is_commanded_apart_from_what_is_measured():
-    from groundstation.operator_input import OperatorInput
+    from groundstation.input.base import OperatorInput
 
     class Stick:
         def poll(self, now_s: float) -> OperatorInput:

@@ -12,6 +12,10 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.live
+
 REPO = Path(__file__).resolve().parents[1]
 GROUND_STATION = """
 import time

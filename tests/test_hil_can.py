@@ -26,7 +26,7 @@ from sim.hil_plant import FaultPlan, HilError, HilPlant, parse_fault, run_hil
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from spherebench.cli import build_parser, main
-from spherebench.hil_cli import parse_can_opts, parse_can_spec
+from spherebench.commands.hil import parse_can_opts, parse_can_spec
 
 REPO = Path(__file__).resolve().parent.parent
 VECTORS = REPO / "tests" / "data" / "hil_can_vectors.txt"

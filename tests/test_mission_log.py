@@ -144,6 +144,7 @@ def _mavlogdump(path: Path) -> list[dict]:
     return [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
 
 
+@pytest.mark.live
 def test_after_kill_9_the_log_reads_back_and_at_most_one_second_is_lost(tmp_path):
     path = tmp_path / "crash.tlog"
     child = subprocess.Popen(

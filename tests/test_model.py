@@ -38,7 +38,7 @@ def test_com_offsets_match_table_4_1(a_m):
     total = sum(v[0] for v in TABLE_4_1.values())
     a = (15.44337 * 0.133643612 - 1.0 * 0.0656) / total
     assert a_m == pytest.approx(a, rel=1e-6)
-    assert a_m == pytest.approx(0.0913, abs=5e-4)  # DESIGN.md
+    assert a_m == pytest.approx(0.0913, abs=5e-4)  # docs/twin.md
 
 
 def test_every_element_is_named():

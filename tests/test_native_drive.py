@@ -242,7 +242,7 @@ def test_tick_length_barely_matters_on_the_real_pack():
 
 
 def test_bench_baseline_replays_the_twins_own_trajectory():
-    from spherebench.bench import CONFIGS, bench_sim
+    from spherebench.bench.sim import CONFIGS, bench_sim
 
     report = bench_sim(duration_s=0.5, repeats=1)
     assert [r["tick_s"] for r in report["configs"]] == [c[3] for c in CONFIGS]

@@ -43,7 +43,7 @@ def test_air_time_is_the_datasheet_formula(rate):
 
 
 def test_air_time_matches_the_reference_figures():
-    # REFERENCES.md: a 32 B payload is about 0.33 ms at 1 Mbps and 1.3 ms at 250 kbps
+    # docs/reference.md: a 32 B payload is about 0.33 ms at 1 Mbps and 1.3 ms at 250 kbps
     assert packet_air_time_s(32, 1_000_000) == pytest.approx(0.33e-3, abs=0.005e-3)
     assert packet_air_time_s(32, 250_000) == pytest.approx(1.3e-3, abs=0.02e-3)
 

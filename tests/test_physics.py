@@ -1,4 +1,4 @@
-"""The twin against closed-form physics (DESIGN.md). No number here comes from a previous run
+"""The twin against closed-form physics (docs/twin.md). No number here comes from a previous run
 of the twin: every expectation is computed from the model's masses and the geometry."""
 
 from __future__ import annotations

@@ -174,5 +174,5 @@ def test_c_packs_from_field_values_alone_what_python_decodes(c_checker):
 
 
 def test_the_size_table_in_protocol_readme_is_current():
-    readme = (REPO / "protocol" / "README.md").read_text()
+    readme = (REPO / "docs" / "protocol.md").read_text()
     assert table() in readme

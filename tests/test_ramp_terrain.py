@@ -2,7 +2,7 @@
 geometry and statics, and the firmware flying the twin from the flat onto the plateau.
 
 Every expectation is computed here from the terrain's parameters and the model's masses
-(DESIGN.md), none copied from a run of the twin."""
+(docs/twin.md), none copied from a run of the twin."""
 
 from __future__ import annotations
 

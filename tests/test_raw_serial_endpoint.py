@@ -159,6 +159,7 @@ def test_a_missing_port_is_one_line_naming_the_kind_the_port_and_the_fix(tmp_pat
     assert not endpoint.alive() and endpoint.poll() == b""
 
 
+@pytest.mark.live
 def test_spherebench_bridge_on_a_missing_raw_port_is_one_line_and_exit_2(tmp_path):
     (port,) = free_ports(1)
     missing = tmp_path / "ttyACM9"

@@ -20,7 +20,7 @@ from sim.resim import (
     unwrap_ms,
 )
 from spherebench.cli import main
-from spherebench.record_tlog import DEFAULT_START_UNIX_S
+from spherebench.commands.record_tlog import DEFAULT_START_UNIX_S
 
 # demo: at rest to 2 s (calibration, arming), then 1 m/s straight; 4 s reach the moving part
 RECORD = ["record-tlog", "--scenario", "demo", "--duration", "4"]

@@ -12,10 +12,8 @@ three "hosts").
 from __future__ import annotations
 
 import os
-import select
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -45,9 +43,9 @@ from bus.session import (
 )
 from spherebench.cli import main
 
+from .processes import first_line, spawn
 from .zenoh_helpers import Gcs, ep, wait_for
 
-ROOT = Path(__file__).resolve().parents[1]
 ROVER = "acl1"
 PASSWORDS = {"gcs": "gcs-secret", "bridge": "bridge-secret", "twin": "twin-secret",
              "observer": "observer-secret"}  # fmt: skip
@@ -78,12 +76,6 @@ class CountingGcs(Gcs):
         return super().send(*msgs)
 
 
-def first_line(proc: subprocess.Popen, timeout_s: float = 15.0) -> str:
-    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
-    assert ready, f"no output within {timeout_s} s: {proc.args}"
-    return proc.stdout.readline()
-
-
 class Bench:
     """Router, twin and bridge processes (optionally inside network namespaces)."""
 
@@ -93,11 +85,8 @@ class Bench:
         self.router: OpenRouter | None = None
 
     def spawn(self, netns: str | None, *args: str) -> subprocess.Popen:
-        prefix = ["ip", "netns", "exec", netns] if netns else []
-        p = subprocess.Popen(
-            [*prefix, sys.executable, "-m", "spherebench", *args], cwd=ROOT,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        """A ``spherebench ARGS...`` process (inside ``netns`` when given), stopped by stop()."""
+        p = spawn(*args, netns=netns)
         self.procs.append(p)
         return p
 
@@ -216,6 +205,7 @@ def check_logins_refused(router_ep: str) -> None:
             client(router_ep, user, password).close()
 
 
+@pytest.mark.live
 def test_only_the_ground_station_commands_the_bench_through_the_router(bench: Bench) -> None:
     (port,) = free_loopback_ports(1)
     bench.start([ep(port)], ep(port))
@@ -230,10 +220,11 @@ def _ip(*args: str) -> None:
     if r.returncode != 0:
         raise AssertionError(
             f"ip {' '.join(args)} failed: {r.stderr.strip()} (this test needs root with "
-            "CAP_NET_ADMIN and CAP_SYS_ADMIN for ip netns; README: Across hosts)"
+            "CAP_NET_ADMIN and CAP_SYS_ADMIN for ip netns; docs/bridge.md: Across hosts)"
         )
 
 
+@pytest.mark.live
 def test_the_acl_holds_across_network_namespaces(bench: Bench) -> None:
     """Router "host" (netns), rover bench "host" (netns) and this process as the ground
     station's host, joined by two veth pairs: the bench reaches the router over one link, the
@@ -373,6 +364,7 @@ def test_bad_router_and_credential_arguments_are_one_line_and_exit_2(
     assert err.count("\n") == 1 and needle.format(d=creds) in err, err
 
 
+@pytest.mark.live
 def test_the_router_refuses_a_port_in_use(creds: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import socket
 
@@ -385,15 +377,12 @@ def test_the_router_refuses_a_port_in_use(creds: Path, capsys: pytest.CaptureFix
     assert rc == 2 and err.count("\n") == 1 and "in use" in err and ep(port) in err, err
 
 
+@pytest.mark.live
 def test_the_router_names_its_users_never_their_passwords_and_stops_on_sigint(
     creds: Path,
 ) -> None:
     (port,) = free_loopback_ports(1)
-    p = subprocess.Popen(
-        [sys.executable, "-m", "spherebench", "router", "--listen", ep(port), "--users",
-         str(creds / "users.txt")], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
+    p = spawn("router", "--listen", ep(port), "--users", str(creds / "users.txt"))
     try:
         line = first_line(p)
     finally:

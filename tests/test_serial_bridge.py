@@ -18,6 +18,8 @@ from sim.gateway_emulator import GatewayEmulator
 
 from .zenoh_helpers import Gcs, ep, peer, wait_for
 
+pytestmark = pytest.mark.live
+
 ROVER = "field1"
 
 

@@ -1,6 +1,7 @@
 """The gateway firmware's framing in C (firmware/gateway/gateway_framing.c) against the Python
-one (protocol.gateway_framing), byte for byte, built for the host; and the firmware itself built
-for the ATmega328P (a .hex on the rover's own drivers)."""
+one (protocol.gateway_framing, whose CRC is pymavlink's and COBS the cobs package's), byte for
+byte, built for the host; the constants of gateway_framing.h and gateway_core.h against
+Python's; and the firmware itself built for the ATmega328P (a .hex on the rover's own drivers)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cobs import cobs
+from pymavlink.generator.mavcrc import x25crc
 
+from firmware_tools import gateway_sim_check
+from firmware_tools.c_defines import c_defines
+from protocol import gateway_framing as gf
 from protocol.gateway_framing import (
     FRAME_PAYLOAD,
     FRAME_STATUS,
@@ -23,8 +29,11 @@ from protocol.gateway_framing import (
     encode_frame,
 )
 
+from .c_library import build_c_library
+
 GATEWAY = Path(__file__).resolve().parent.parent / "firmware" / "gateway"
 BAD_REASONS = ("bad_crc", "bad_cobs", "too_long", "too_short", "bad_length", "unknown_type")
+GW = c_defines(GATEWAY / "gateway_framing.h")
 
 
 class GwFrame(ctypes.Structure):
@@ -38,11 +47,11 @@ class GwFrame(ctypes.Structure):
 
 class GwDecoder(ctypes.Structure):
     _fields_ = [
-        ("buf", ctypes.c_uint8 * 65),
-        ("raw", ctypes.c_uint8 * 64),
+        ("buf", ctypes.c_uint8 * GW["GW_MAX_ENCODED"]),
+        ("raw", ctypes.c_uint8 * GW["GW_MAX_RAW"]),
         ("len", ctypes.c_uint8),
         ("overflow", ctypes.c_uint8),
-        ("bad", ctypes.c_uint16 * 6),
+        ("bad", ctypes.c_uint16 * GW["GW_N_BAD"]),
         ("frames_ok", ctypes.c_uint32),
     ]
 
@@ -65,14 +74,11 @@ class GwStatus(ctypes.Structure):
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory) -> ctypes.CDLL:
     out = tmp_path_factory.mktemp("gw") / "libgateway_framing.so"
-    subprocess.run(
-        ["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC",
-         "-shared", "-o", str(out), str(GATEWAY / "gateway_framing.c")],
-        check=True,
-    )  # fmt: skip
-    lib = ctypes.CDLL(str(out))
+    lib = build_c_library(out, GATEWAY / "gateway_framing.c")
     lib.gw_crc16.restype = ctypes.c_uint16
     lib.gw_crc16.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_uint16]
+    lib.gw_cobs_encode.restype = ctypes.c_size_t
+    lib.gw_cobs_encode.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p]
     lib.gw_encode_frame.restype = ctypes.c_size_t
     lib.gw_encode_frame.argtypes = [
         ctypes.c_uint8, ctypes.c_uint8, ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p,
@@ -117,6 +123,34 @@ def _py_decode(data: bytes) -> tuple[list[tuple[int, int, bytes]], dict[str, int
 
 def test_c_crc_is_the_same_crc(lib):
     assert lib.gw_crc16(b"123456789", 9, 0xFFFF) == 0x6F91
+
+
+def test_the_c_headers_constants_are_pythons():
+    assert (GW["GW_FRAME_PAYLOAD"], GW["GW_FRAME_STATUS"]) == (gf.FRAME_PAYLOAD, gf.FRAME_STATUS)
+    assert GW["GW_MAX_PAYLOAD"] == gf.MAX_PAYLOAD
+    assert GW["GW_MAX_RAW"] == gf.MAX_RAW
+    assert GW["GW_MAX_ENCODED"] == gf.MAX_ENCODED
+    assert GW["GW_MAX_WIRE"] == gf.MAX_ENCODED + 1
+    assert GW["GW_STATUS_LEN"] == gf.STATUS_BODY_LEN
+    assert GW["GW_STATUS_VERSION"] == gf.STATUS_VERSION
+    assert GW["GW_FLAG_RADIO_OK"] == 0x01 and GatewayStatus(flags=0x01).radio_ok
+    assert GatewayStatus(flags=GW["GW_FLAG_ROLE_PTX"]).role == gf.ROLE_PTX
+    # the decoder's reject counters, in the C enum's order (gw_decoder.bad)
+    assert [GW[f"GW_{r.upper()}"] for r in BAD_REASONS] == list(range(GW["GW_N_BAD"]))
+    core = c_defines(GATEWAY / "gateway_core.h")
+    assert core["GW_STATUS_PERIOD_MS"] == round(1000 * gf.STATUS_PERIOD_S)
+    assert core["GW_STATUS_PERIOD_MS"] == gateway_sim_check.STATUS_PERIOD_MS
+
+
+def test_c_crc_and_cobs_are_pymavlinks_and_the_cobs_packages_on_random_frames(lib):
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        raw = rng.choice([0, 1, 0xFF, *range(256)], int(rng.integers(0, GW["GW_MAX_RAW"] + 1)))
+        raw = raw.astype(np.uint8).tobytes()
+        assert lib.gw_crc16(raw, len(raw), 0xFFFF) == x25crc(raw).crc
+        out = ctypes.create_string_buffer(GW["GW_MAX_ENCODED"])
+        n = lib.gw_cobs_encode(raw, len(raw), out)
+        assert out.raw[:n] == cobs.encode(raw)
 
 
 def test_c_and_python_encode_every_payload_to_the_same_bytes(lib):

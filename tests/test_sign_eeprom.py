@@ -14,9 +14,9 @@ import time
 
 import pytest
 
+from protocol.key_record import eeprom_timestamp_record, intel_hex
 from protocol.signing import load_key_file, timestamp_at
 from spherebench.cli import main
-from spherebench.keygen import eeprom_timestamp_record, intel_hex
 
 
 def parse_intel_hex(text: str) -> dict[int, int]:

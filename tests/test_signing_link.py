@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from groundstation.operator_input import OperatorInput
+from groundstation.input.base import OperatorInput
 from groundstation.session import FORCE_DISARM, GcsSession
 from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.signing import TIMESTAMP_UNITS_PER_S, timestamp_at
@@ -247,7 +247,7 @@ def test_ground_station_takes_the_unsigned_high_rate_streams_and_the_signed_stat
 
 
 def test_ground_station_rejects_unsigned_status_but_takes_unsigned_streams_from_anyone():
-    """The trade-off (SIGNING.md): a stranger's unsigned SB_MOTORS reaches the display, its
+    """The trade-off (docs/signing.md): a stranger's unsigned SB_MOTORS reaches the display, its
     unsigned HEARTBEAT, COMMAND_ACK or PARAM_VALUE never does."""
     session = GcsSession(signing_key=KEY, signing_timestamp=T0)
     session.tick(0.0, None)

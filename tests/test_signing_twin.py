@@ -11,7 +11,7 @@ import pytest
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 from spherebench.cli import main
-from spherebench.demo import loopback_twin_and_bridge
+from spherebench.commands.demo import loopback_twin_and_bridge
 
 SCENARIO = """
 name = "signed_step"

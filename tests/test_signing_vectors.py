@@ -8,16 +8,12 @@ change, ``uv run python tests/test_signing_vectors.py`` rewrites the header."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
+from protocol._generated import spherebench as dialect
+from protocol.signing import OK, REPLAY, SigningState
+
 REPO = Path(__file__).resolve().parent.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from protocol._generated import spherebench as dialect  # noqa: E402
-from protocol.signing import OK, REPLAY, SigningState  # noqa: E402
-
 HEADER = REPO / "firmware" / "tests" / "signing_vectors.h"
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))

@@ -14,7 +14,7 @@ from bus.session import free_loopback_ports as free_ports
 from bus.truth import TRUTH_FIELDS, parse_truth, truth_json
 from sim.scenario import load_scenario
 from sim.sil import closed_loop_twin
-from spherebench.live import LiveTwin
+from spherebench.commands.twin import LiveTwin
 
 from .zenoh_helpers import ep, peer, wait_for
 
@@ -38,6 +38,7 @@ def test_a_sample_that_is_not_truth_is_ignored(payload):
     assert parse_truth(payload) is None
 
 
+@pytest.mark.live
 def test_live_twin_publishes_truth_every_40ms_of_sim_time():
     (port,) = free_ports(1)
     ts, gs = peer(listen=(ep(port),)), peer(connect=(ep(port),))

@@ -1,5 +1,5 @@
 /* The RC_AVR_BENCH build of the Mega harness (build/avr/rover_core_bench.elf, run in simavr by
- * avr/run_bench.py; the flight loop is avr/main.c, what both share avr/loop_common.h): the
+ * firmware_tools/run_bench.py; the flight loop is avr/main.c, what both share avr/loop_common.h): the
  * same rings and the same calls, driven BENCH_TICKS ticks back to back by a ground station
  * that lives on the AVR: it packs MAVLink frames with the generated library (HEARTBEAT at 1 Hz,
  * MANUAL_CONTROL at 20 Hz, MAV_CMD_COMPONENT_ARM_DISARM every 0.5 s until acknowledged, then

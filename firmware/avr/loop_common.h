@@ -161,7 +161,7 @@ static void radio_rx(uint32_t now_us) {
     const uint8_t head = rx_head; /* one byte: an atomic snapshot */
     if (rx_tail == head) {
         /* nothing arrived: still one call, so a signed frame held over from the last tick's
-         * check budget is checked now, not when the next bytes come (SIGNING.md) */
+         * check budget is checked now, not when the next bytes come (docs/signing.md) */
         link_rx(rx_ring, 0, now_us);
         return;
     }

@@ -1,7 +1,7 @@
 /* Arduino Mega (ATmega2560, 16 MHz) harness for rover_core and its MAVLink side, rover_link.
  *
  * Default build (build/avr/rover_core.elf, .hex): the flight main loop on the drivers of
- * avr/drivers (pins and registers in avr/DRIVERS.md). Boot: ESCONs first (enables low), radio,
+ * avr/drivers (pins and registers in docs/drivers.md). Boot: ESCONs first (enables low), radio,
  * TWI, (PCINT build: the encoder decoder,) ADC, the 10 ms tick (Timer4), interrupts on, 100 ms
  * for the IMUs' and the radio's power-on, then the two encoder counters, both MPU-6050s (an IMU
  * or a counter that fails its init keeps the motors disabled for good) and the radio. Each tick: the sample time from the tick count, both IMU bursts,
@@ -20,7 +20,7 @@
  * next tick hands to rc_link_rx; rc_link_tx's frames go into the other, which the main loop
  * empties while it waits for the next tick. Behind them, by build option:
  *   default          the NRF24L01+ (drv_nrf24 over SPI) as PTX towards the USB radio gateway
- *                    (bridge/GATEWAY.md): transmit ring out in payloads of up to 32 bytes,
+ *                    (docs/gateway.md): transmit ring out in payloads of up to 32 bytes,
  *                    the gateway's ACK payloads into the receive ring
  *   -DRC_RADIO_UART1 Serial1 (TX1 pin 18, RX1 pin 19), 115200 baud 8N1: a USB-serial adapter
  *                    or a transparent telemetry radio (SiK); RX and UDRE interrupts
@@ -31,8 +31,8 @@
  * rover on a USB cable is a MAVLink serial link (the bridge's serial-raw:PORT endpoint), and
  * simavr's UART0 can be exposed as a pty (avr/simavr_pty.c).
  *
- * MAVLink signing (SIGNING.md): at boot the key record and the newest timestamp record from the
- * EEPROM (drivers/drv_sign_store*.c): with a good key, signing on from that timestamp plus the
+ * MAVLink signing (docs/signing.md): at boot the key record and the newest timestamp record from
+ * the EEPROM (drivers/drv_sign_store*.c): with a good key, signing on from that timestamp plus the
  * save interval, else off; with signing on, the timestamp is saved at every disarm and every
  * 10 s, one EEPROM byte a tick.
  *
@@ -116,7 +116,7 @@ static void radio_poll(void) {
 
 static void radio_start(void) {}
 
-#else /* the NRF24L01+ on SPI (drv_nrf24; pins in avr/DRIVERS.md) */
+#else /* the NRF24L01+ on SPI (drv_nrf24; pins in docs/drivers.md) */
 
 static spi_bus spi;
 static nrf24 nrf;
@@ -124,7 +124,7 @@ static uint8_t nrf_ok; /* 0: the radio failed its init; the rover never hears a 
 
 static void radio_init(void) { spi_avr_init(&spi); }
 
-/* After the power-on delay: PTX towards the USB radio gateway (bridge/GATEWAY.md). */
+/* After the power-on delay: PTX towards the USB radio gateway (docs/gateway.md). */
 static void radio_start(void) {
     nrf24_config c;
     nrf24_config_default(&c);
@@ -154,7 +154,7 @@ static void radio_poll(void) {
 
 #endif /* RADIO_IS_UART */
 
-/* ---- flight main loop with the drivers (avr/drivers, avr/DRIVERS.md) ------------------------ */
+/* ---- flight main loop with the drivers (avr/drivers, docs/drivers.md) ------------------------ */
 
 #define IMU_PEND MPU6050_ADDR_AD0_LOW  /* 0x68 */
 #define IMU_DIFF MPU6050_ADDR_AD0_HIGH /* 0x69 */
@@ -211,7 +211,7 @@ static __attribute__((noinline)) void core_boot(void) {
     }
 }
 
-/* ---- MAVLink signing from the EEPROM (drv_sign_store.h, SIGNING.md "Key provisioning") ------ */
+/* ---- MAVLink signing from the EEPROM (drv_sign_store.h, docs/signing.md "Key provisioning") - */
 
 /* The store's state; avr/simavr_pty.c reads it by this symbol (key state, saves). */
 __attribute__((used)) sign_store rc_sign_store;
@@ -232,7 +232,7 @@ static __attribute__((noinline)) void signing_boot(void) {
 /* While the loop waits for its tick, with signing on: one SHA-256 block (~1.5 ms) of the held
  * frame's check or the kept frame's signature (rc_link_signing_step: a check or a signature
  * takes two). A tick so starts at most one block late, and never holds a whole hash: the armed
- * tick (~7 ms) plus a hash (~3.2 ms) would not fit its 10 ms (SIGNING.md). A signed frame the
+ * tick (~7 ms) plus a hash (~3.2 ms) would not fit its 10 ms (docs/signing.md). A signed frame the
  * step completes goes into the transmit ring, waiting here for room if it must. */
 static uint8_t signed_frame[RC_LINK_TX_PEND_LEN];
 static uint8_t signed_len;

@@ -1,5 +1,5 @@
 /* Arduino Mega (ATmega2560, 16 MHz) as the HIL board over CAN (build/avr/rover_hil.elf, .hex;
- * README "Hardware in the loop over CAN", include/rover_hil_can.h): the same HIL HAL as the
+ * docs/hil.md, include/rover_hil_can.h): the same HIL HAL as the
  * host-built firmware/hil/rover_hil.c (hil_board: the core, its MAVLink side and the sample-set
  * assembler), behind an MCP2515 on the SPI (avr/drivers/drv_mcp2515*, CS pin 48, INT pin 3)
  * instead of an slcan line.

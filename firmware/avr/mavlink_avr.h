@@ -9,7 +9,7 @@
  *     in: kept whole, but in flash, behind the lookup of mavlink_avr.c (MAVLINK_GET_MSG_ENTRY);
  *   - the library's own signing code (and with it a 256 B SHA-256 table in every source that
  *     parses or packs): left out (MAVLINK_NO_SIGN_PACKET, MAVLINK_NO_SIGNATURE_CHECK). rc_link
- *     signs and checks frames itself (SIGNING.md) with its own SHA-256, table in flash
+ *     signs and checks frames itself (docs/signing.md) with its own SHA-256, table in flash
  *     (src/rc_link_sha256.h); it leaves mavlink_status_t.signing NULL, with which the library
  *     hands on every frame unchecked. The host build keeps the library's defaults; the
  *     behaviour is the same.

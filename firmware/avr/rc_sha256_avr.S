@@ -10,7 +10,7 @@
  * Why assembly: avr-gcc keeps almost nothing of a SHA-256 round in registers and spills the
  * 32-bit temporaries (the unrolled, renamed C of rc_link_sha256.h is ~43 k cycles a block); a
  * signature check is two blocks, and one check plus the armed tick must fit in 10 ms
- * (SIGNING.md). Here, per round: T1 and the sigma temporaries live in registers, every
+ * (docs/signing.md). Here, per round: T1 and the sigma temporaries live in registers, every
  * addition is one carry chain of add/adc interleaved with the loads (ldd, lpm, eor and and
  * leave the carry alone), 32-bit rotations are byte renamings plus at most three 1-bit steps,
  * and the working variables are renamed, not moved (8 rounds unrolled).

@@ -1,4 +1,4 @@
-/* The cost of MAVLink signing on the ATmega2560 (SIGNING.md, issue 7), run in simavr:
+/* The cost of MAVLink signing on the ATmega2560 (docs/signing.md, issue 7), run in simavr:
  * cycles of rc_link's signature check, and of whole armed ticks (rc_link_rx + rc_tick +
  * rc_link_tx) with signing off / on / on with sign_all / on under a flood. `make -C firmware
  * avr-signing-bench` builds and runs it (about a minute); results on UART0. */

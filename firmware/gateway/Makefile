@@ -1,11 +1,11 @@
-# The USB radio gateway firmware (bridge/GATEWAY.md) for an Arduino Nano / Uno (ATmega328P,
+# The USB radio gateway firmware (docs/gateway.md) for an Arduino Nano / Uno (ATmega328P,
 # 16 MHz): bare avr-libc, the rover's own nRF24 and SPI drivers, the gateway framing in C.
-#   make avr        build/gateway.elf and build/gateway.hex (flash it: GATEWAY.md) and the size
+#   make avr        build/gateway.elf and build/gateway.hex (flash it: docs/gateway.md) and the size
 #                   report: fails when flash or static RAM exceeds its budget (below)
 #   make test       the loop's host tests (tests/test_gateway_core.c, cmocka, the modelled
 #                   nRF24 of ../tests/fake_nrf24.h), then sim-check
-#   make sim-check  the .elf in simavr without a radio (sim_check.py): boots, reports status on
-#                   its UART in the bridge's framing, takes host frames
+#   make sim-check  the .elf in simavr without a radio (firmware_tools/gateway_sim_check.py):
+#                   boots, reports status on its UART in the bridge's framing, takes host frames
 #   make host       build/libgateway_framing.so: the framing alone, for a host cross-check
 #   make avr GW_BAUD=500000   the serial line at 500 kbaud (serial:PORT@500000 on the host)
 # The rover's drivers come from ../avr/drivers (tests/test_serial_gateway_c.py builds a copy of
@@ -77,7 +77,7 @@ test: build/host/test_gateway_core
 
 sim-check: avr
 	@$(MAKE) --no-print-directory -C .. build/host/simavr_pty
-	cd ../.. && $(PYTHON) -m uv run --frozen python firmware/gateway/sim_check.py \
+	cd ../.. && $(PYTHON) -m uv run --frozen python -m firmware_tools.gateway_sim_check \
 		firmware/gateway/build/gateway.elf --simavr firmware/build/host/simavr_pty
 
 clean:

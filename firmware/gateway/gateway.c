@@ -1,13 +1,13 @@
 /* spherebench USB radio gateway firmware: an Arduino Nano / Uno (ATmega328P, 16 MHz) with an
  * nRF24L01+ relays NRF24 payloads between the ground PC (USB serial, the framing of
- * bridge/GATEWAY.md) and the rover. The loop is gateway_core.c; this file is the board.
+ * docs/gateway.md) and the rover. The loop is gateway_core.c; this file is the board.
  *
  * Wiring: NRF24 CE -> D9 (PB1), CSN -> D10 (PB2), SCK -> D13, MOSI -> D11, MISO -> D12
  * (drv_spi_avr.c), 3.3 V with 10 uF across VCC/GND at the module; IRQ not connected. The host
  * on USART0 (D0/D1, the USB-serial chip) at GW_BAUD. Timer0: the 1 ms clock.
  *
  * Build and flash: firmware/gateway/Makefile (`make -C firmware/gateway avr`, build/gateway.hex)
- * and bridge/GATEWAY.md.
+ * and docs/gateway.md.
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>

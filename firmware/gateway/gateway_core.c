@@ -1,4 +1,4 @@
-/* The USB radio gateway's loop, pure part: see gateway_core.h and bridge/GATEWAY.md. */
+/* The USB radio gateway's loop, pure part: see gateway_core.h and docs/gateway.md. */
 #include "gateway_core.h"
 
 #include <string.h>
@@ -139,7 +139,7 @@ void gw_core_status(const gw_core *g, uint32_t now_ms, gw_status *out) {
     out->link_quality = g->rpd_n ? (uint8_t)((254u * g->rpd_ones) / g->rpd_n) : 255u;
     out->reserved = 0;
     out->uptime_ms = now_ms - g->boot_ms;
-    out->retries = 0; /* a PRX re-sends ACK payloads without telling its MCU (GATEWAY.md) */
+    out->retries = 0; /* a PRX re-sends ACK payloads without telling its MCU (docs/gateway.md) */
     out->host_bad_frames = gw_decoder_bad_total(&g->host_rx);
 }
 

@@ -1,4 +1,4 @@
-/* The USB radio gateway's loop, pure part (bridge/GATEWAY.md): the NRF24 as PRX on the
+/* The USB radio gateway's loop, pure part (docs/gateway.md): the NRF24 as PRX on the
  * rover's link, received payloads out to the host as PAYLOAD frames, the host's PAYLOAD
  * frames queued and loaded as ACK payloads for the rover's next packets, and a STATUS frame
  * every GW_STATUS_PERIOD_MS with the radio's counters.

@@ -1,4 +1,4 @@
-/* The gateway framing in C99: see gateway_framing.h and bridge/GATEWAY.md. */
+/* The gateway framing in C99: see gateway_framing.h and docs/gateway.md. */
 #include "gateway_framing.h"
 
 #include <string.h>

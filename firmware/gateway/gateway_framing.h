@@ -1,4 +1,4 @@
-/* The USB radio gateway's serial framing (bridge/GATEWAY.md): the C mirror of
+/* The USB radio gateway's serial framing (docs/gateway.md): the C mirror of
  * protocol/gateway_framing.py. Pure C99, no Arduino, no allocation: the firmware (gateway.c)
  * and the host cross-check (tests/test_serial_gateway_c.py) build the same file.
  *

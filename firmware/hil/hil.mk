@@ -39,8 +39,8 @@ build/avr/rover_hil.elf: $(HIL_AVR_OBJ) $(AVR_SHA_OBJ)
 	$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_LDFLAGS) $^ -o $@ -lm
 
 avr-hil: build/avr/rover_hil.elf build/avr/rover_hil.hex
-	@$(PYTHON) avr/size_report.py $< --mcu $(AVR_MCU) --ram-budget-pct $(AVR_RAM_BUDGET_PCT) \
-		--su-dir build/avr/hil
+	@PYTHONPATH=.. $(PYTHON) -m firmware_tools.size_report $< --mcu $(AVR_MCU) \
+		--ram-budget-pct $(AVR_RAM_BUDGET_PCT) --su-dir build/avr/hil
 
 avr: avr-hil
 .PHONY: avr-hil

@@ -9,7 +9,7 @@
  * samples (both MPU-6050s, both HEDL encoders, the pack ADC, a microsecond timestamp) and calls
  * rc_tick, which returns the two motor current setpoints for the ESCON drivers in rc_outputs.
  *
- * Frames (DESIGN.md): x forward, y left along the main shaft, z up. The differential IMU sits
+ * Frames (docs/twin.md): x forward, y left along the main shaft, z up. The differential IMU sits
  * on the differential box (it turns with the pendulum's forward swing, not with the shell);
  * the pendulum IMU sits on the pendulum. Joint signs: pendulum_forward > 0 swings the pendulum
  * towards +x, pendulum_lateral > 0 tilts it towards +y.

@@ -12,7 +12,7 @@
  * sent on a later tick). No globals: the MAVLink parser and sequence state live in rc_link
  * (the generated library's *_status functions, never its channel tables).
  *
- * MAVLink v2 signing (SIGNING.md): off after rc_link_init. rc_link_signing_set turns it on
+ * MAVLink v2 signing (docs/signing.md): off after rc_link_init. rc_link_signing_set turns it on
  * with a 32-byte secret key; from then on every frame received must carry a valid signature
  * (SHA-256 of key + header + payload + CRC + link id + timestamp, first 6 bytes) with a
  * timestamp newer than the last one accepted from its (sysid, compid, link id) stream, or it is

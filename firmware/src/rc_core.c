@@ -49,7 +49,7 @@ void rc_params_default(rc_params *p) {
     p->speed_err_scale = 1.0f;
     p->speed_derr_scale = 2.0f;
     p->accel_ff_rad_per_mps2 = 0.31f;
-    p->forward_cmd_max_rad = 1.0f; /* 57 deg: holding on 16 deg needs 50 (README, slopes) */
+    p->forward_cmd_max_rad = 1.0f; /* 57 deg: holding on 16 deg needs 50 (docs/firmware.md) */
     p->speed_i_max_rad = 0.8f;
 
     p->fwd_kp = 40.0f;

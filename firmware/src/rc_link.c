@@ -105,7 +105,7 @@ static int param_find(const char id[16]) {
 
 uint32_t rc_link_sizeof(void) { return (uint32_t)sizeof(rc_link); }
 
-/* --- MAVLink v2 signing (SIGNING.md) ---------------------------------------------------- */
+/* --- MAVLink v2 signing (docs/signing.md) ---------------------------------------------------- */
 
 /* Move our timestamp on with the clock: one unit per 10 us elapsed since the last call. */
 static void sign_clock(rc_link_signing *s, uint32_t now_us) {
@@ -146,7 +146,7 @@ void rc_link_signing_set(rc_link *link, const uint8_t key[RC_LINK_KEY_LEN], uint
     s->link_id = link_id;
     s->timestamp = timestamp;
     s->enabled = 1;
-    s->checks_per_tick = 1; /* the ground's uplink is one frame per 4 ticks (SIGNING.md) */
+    s->checks_per_tick = 1; /* the ground's uplink is one frame per 4 ticks (docs/signing.md) */
 }
 
 void rc_link_signing_config(rc_link *link, uint8_t checks_per_tick, uint8_t sign_all) {
@@ -170,7 +170,7 @@ int rc_link_signing_check(rc_link *link, const mavlink_message_t *m, uint32_t no
     if (s->defer) return RC_SIGN_SKIPPED; /* held for rc_link_signing_step */
     /* The budget: a check is two SHA-256 blocks (~3.2 ms on the Mega), so a flood must not make
      * a tick miss its deadline. Our own frames may be crowded out too; the command timer then
-     * runs out and the core's failsafe stops the rover (SIGNING.md). */
+     * runs out and the core's failsafe stops the rover (docs/signing.md). */
     if (s->check_tick_us != now_us) {
         s->check_tick_us = now_us;
         s->checks_used = 0;

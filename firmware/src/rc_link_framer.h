@@ -6,7 +6,7 @@
  * Why not the library's: on the ATmega2560 it costs 291 cycles a byte (simavr), mostly what it
  * does besides framing: a status copy on every byte and a 291-byte message copy on every frame,
  * for counters rc_link does not read. A flood at what the NRF24 can deliver (171 B a tick) then
- * cost 50 k cycles of the 160 k tick before any signature check (SIGNING.md). Here a frame is
+ * cost 50 k cycles of the 160 k tick before any signature check (docs/signing.md). Here a frame is
  * parsed in place in link->rx_msg and handed on from there; the CRC is avr-libc's
  * _crc_ccitt_update on the AVR (the same CRC-16/MCRF4XX as the library's crc_accumulate, in
  * inline assembly), the library's on the host. */

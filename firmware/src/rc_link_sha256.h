@@ -14,7 +14,7 @@
 
 #ifdef __AVR__
 /* On the AVR the block function is avr/rc_sha256_avr.S (about half the cycles of the C below,
- * which avr-gcc spills; SIGNING.md has the figures); the C is the host's and the reference the
+ * which avr-gcc spills; docs/signing.md has the figures); the C is the host's and the reference the
  * assembly is tested against (tests/test_avr_sha256.py). RC_SHA256_PORTABLE_C keeps the C on
  * the AVR too (the comparison build of that test). */
 #include <avr/pgmspace.h>

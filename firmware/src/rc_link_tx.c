@@ -18,7 +18,7 @@ typedef struct {
 
 /* Whether a frame of message msgid goes out signed: with signing on, the low-rate ones (1 Hz
  * or on request: they carry mode, arming, battery, acks, parameters), the 5-25 Hz streams only
- * with sign_all. Signing one costs ~49 k cycles on the Mega (SIGNING.md). */
+ * with sign_all. Signing one costs ~49 k cycles on the Mega (docs/signing.md). */
 static int signs(const tx_buffer *tx, uint32_t msgid) {
     if (!tx->sign) return 0;
     if (tx->sign_all) return 1;
@@ -98,7 +98,7 @@ static int send_sys_status(rc_link *l, tx_buffer *tx, const rc_ctx *c) {
     const uint32_t total = l->frames_ok + l->frames_bad;
     s.drop_rate_comm = total ? (uint16_t)((uint64_t)l->frames_bad * 10000u / total) : 0u;
     s.errors_comm = sat16(l->frames_bad);
-    /* signing on: frames dropped unsigned, badly signed, replayed, unchecked (SIGNING.md) */
+    /* signing on: frames dropped unsigned, badly signed, replayed, unchecked (docs/signing.md) */
     s.errors_count1 = sat16(l->sign_unsigned);
     s.errors_count2 = sat16(l->sign_bad);
     s.errors_count3 = sat16(l->sign_replay);
@@ -251,7 +251,7 @@ static int send_ack(rc_link *l, tx_buffer *tx) {
 uint16_t rc_link_tx(rc_link *l, const rc_ctx *c, const rc_inputs *in, const rc_outputs *o,
                     uint8_t *buf, uint16_t cap, uint32_t now_us) {
     /* With a check budget, signing shares it: one signature (~3 ms on the Mega) a tick, and
-     * none in a tick that has already checked a frame; the frame stays due (SIGNING.md). */
+     * none in a tick that has already checked a frame; the frame stays due (docs/signing.md). */
     const rc_link_signing *sg = &l->signing;
     const uint8_t sign_left = sg->defer ? (sg->tx_pend_len ? 0u : 1u)
                               : !sg->checks_per_tick ? 0xFFu

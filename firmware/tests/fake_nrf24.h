@@ -25,7 +25,7 @@
 #define DES 0x20000u  /* CSN high */
 #define CE(v) (0x30000u | (v))
 #define DLY(us) (0x40000u | (uint32_t)(us))
-#define ADDR 'S', 'B', 'R', 'V', '1' /* the link's address (bridge/GATEWAY.md) */
+#define ADDR 'S', 'B', 'R', 'V', '1' /* the link's address (docs/gateway.md) */
 #define FAKE_NRF24_RPD 0x09u         /* RPD register: bit 0, received power above -64 dBm */
 
 typedef struct {

@@ -352,7 +352,7 @@ static double motor_angle(const shaft_rig *r, int e) {
     return GEAR * (e == 0 ? r->fwd + r->lat : r->fwd - r->lat); /* eq. 2.1-2.2, rover.xml */
 }
 
-#define PCINT_HANDLER_S (194.0 / 16e6) /* DRIVERS.md: longest path of PCINT2_vect */
+#define PCINT_HANDLER_S (194.0 / 16e6) /* docs/drivers.md: longest path of PCINT2_vect */
 
 /* One simulation step: the joints move at (v / R, lateral rate) for STEP_S; both chips see
  * the edges; the PCINT model samples both encoders' lines when its handler is free and an edge

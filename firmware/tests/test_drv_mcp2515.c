@@ -394,7 +394,7 @@ static void test_bit_timing_is_exactly_500_kbit_at_8_mhz_sampled_at_75_percent(v
     assert_int_equal((uint32_t)t.tq_ns * t.tq_per_bit * 500000u, 1000000000u); /* 2 us a bit */
     assert_true(t.exact);
     assert_int_equal(t.sample_permille, 750); /* (1 + 2 + 3) / 8 */
-    /* the README's 16 MHz option: the same quanta give 1 Mbit/s */
+    /* docs/hil.md's 16 MHz option: the same quanta give 1 Mbit/s */
     assert_int_equal(mcp2515_timing_of(16000000u, MCP2515_CNF1_500K_8MHZ, MCP2515_CNF2_500K_8MHZ,
                                        MCP2515_CNF3_500K_8MHZ, &t),
                      DRV_OK);

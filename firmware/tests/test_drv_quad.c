@@ -156,7 +156,7 @@ static void test_random_dropped_samples_each_double_step_is_one_error(void **sta
 }
 
 /* Three counts between two samples look like one count the other way: not detectable from
- * the lines, which is why the interrupt must keep up (DRIVERS.md gives the speed limit). */
+ * the lines, which is why the interrupt must keep up (docs/drivers.md gives the speed limit). */
 static void test_three_counts_between_samples_alias_to_one_back_undetected(void **state) {
     (void)state;
     quad_state q;

@@ -1,4 +1,4 @@
-/* The link's MAVLink v2 signing (include/rover_link.h, SIGNING.md): frames signed by pymavlink
+/* The link's MAVLink v2 signing (include/rover_link.h, docs/signing.md): frames signed by pymavlink
  * with a fixed key and timestamps (signing_vectors.h, made by tests/test_signing_vectors.py)
  * are obeyed; unsigned, wrongly signed, tampered and replayed ones are ignored and counted by
  * reason; the rover's own signed telemetry passes the generated library's signature check. */
@@ -114,7 +114,8 @@ static void test_frames_fed_byte_by_byte_are_checked_alike(void **state) {
 }
 
 /* The library's accept-unsigned hook of a ground station that takes the high-rate streams
- * unsigned (SIGNING.md), not HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK, PARAM_VALUE. */
+ * unsigned (docs/signing.md), not HEARTBEAT, SYS_STATUS, BATTERY_STATUS, COMMAND_ACK,
+ * PARAM_VALUE. */
 static bool high_rate_unsigned_ok(const mavlink_status_t *status, uint32_t msgid) {
     (void)status;
     return msgid == MAVLINK_MSG_ID_ATTITUDE || (msgid >= 52500u && msgid < 52600u);

@@ -1,5 +1,5 @@
-/* Deferred hashing (rc_link_signing_defer, rc_link_signing_step; SIGNING.md): the Mega's flight
- * loop hashes nothing inside its tick; one SHA-256 block per step from the idle time between
+/* Deferred hashing (rc_link_signing_defer, rc_link_signing_step; docs/signing.md): the Mega's
+ * flight loop hashes nothing inside its tick; one SHA-256 block per step from the idle time between
  * ticks. The same rules as in-tick checking: ours obeyed (two steps later), a stranger's and
  * replays refused and counted, the rover's signed telemetry passes the library's own check,
  * and the held frame and the frame kept for signing take turns. */
@@ -122,7 +122,7 @@ static void test_signed_telemetry_comes_out_of_the_steps_and_passes_the_librarys
 
 /* Our MANUAL_CONTROL every tick held and checked while a frame to sign waits too: they take
  * turns, so neither starves. A stranger's frame after ours in every tick takes the held slot
- * each time: ours is never obeyed (the failsafe then stops the rover, SIGNING.md). */
+ * each time: ours is never obeyed (the failsafe then stops the rover, docs/signing.md). */
 static void test_held_and_kept_frames_take_turns_and_a_stranger_last_in_each_tick_wins_the_slot(
     void **st) {
     (void)st;

@@ -1,19 +1,20 @@
 """What the operator asks for, whatever the device: the OperatorInput value, the InputSource
-protocol every device implements, and ``open_input``, which opens one by name and falls back
-from a missing joystick to the keyboard, saying so.
+protocol every device implements, the InputError family and ``read_toml`` for the devices
+that read a file.
 
-Sources: ``groundstation.joystick.JoystickInput`` (pygame/SDL2 and a mapping file),
-``groundstation.keyboard.KeyboardInput`` (a raw terminal), ``groundstation.script_input.
-ScriptInput`` (a TOML file of timed references and presses, for headless runs).
+Only stdlib here: the devices (groundstation.input.joystick, .keyboard, .script) import this
+module and nothing else of the package; the factory (groundstation.input) imports the devices.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol, TextIO
+from typing import Protocol
 
-INPUT_KINDS = ("joystick", "keyboard", "script")
+MAX_LATERAL_DEG = 90.0
+"""Largest lateral reference a mapping or a script may ask for, degrees (the session clamps to
+the rover's limit)."""
 
 
 class InputError(ValueError):
@@ -24,6 +25,10 @@ class InputError(ValueError):
     def __init__(self, message: str, reason: str | None = None) -> None:
         super().__init__(message)
         self.reason = reason if reason is not None else message
+
+
+class NoJoystickError(InputError):
+    """No joystick at the asked index (the keyboard or a script can stand in)."""
 
 
 def read_toml(path: str | Path, what: str, hint: str, error: type[InputError]) -> dict:
@@ -89,65 +94,3 @@ class InputSource(Protocol):
     def describe(self) -> str:
         """One line saying what the device is and how to drive it."""
         ...
-
-
-@dataclass(frozen=True)
-class OpenedInput:
-    """What ``open_input`` opened, and why it is not what was asked for (if it is not)."""
-
-    source: InputSource
-    notice: str | None
-    """None when the asked-for kind opened; else the one line to show the operator (e.g.
-    "no joystick found (...): using the keyboard instead")."""
-
-
-def open_input(
-    kind: str,
-    *,
-    mapping: str | Path | None = None,
-    joystick_index: int = 0,
-    script: str | Path | None = None,
-    keyboard_fd: int | None = None,
-    fallback: bool = True,
-    stream: TextIO | None = None,
-) -> OpenedInput:
-    """Open the input ``kind`` ("joystick" | "keyboard" | "script").
-
-    joystick: ``mapping`` is a mapping TOML (None: groundstation/mappings/gamepad.toml) and
-    ``joystick_index`` the SDL device index; when no joystick is there and ``fallback`` is set,
-    the keyboard (``keyboard_fd``, default stdin) is opened instead and the notice names it.
-    keyboard: ``keyboard_fd`` (default stdin) must be a terminal. script: ``script`` is the TOML
-    file. ``stream`` is where the keyboard source writes its key help (None: nowhere).
-    Raises InputError (one line) when nothing usable opens.
-    """
-    if kind == "script":
-        if script is None:
-            raise InputError("--script needs a FILE.toml (see groundstation/scripts/)")
-        from groundstation.script_input import ScriptInput
-
-        return OpenedInput(ScriptInput(script), None)
-    if kind == "keyboard":
-        from groundstation.keyboard import KeyboardInput
-
-        return OpenedInput(KeyboardInput(keyboard_fd, help_stream=stream), None)
-    if kind != "joystick":
-        raise InputError(f"unknown input kind {kind!r}: use one of {', '.join(INPUT_KINDS)}")
-    from groundstation.input_mapping import DEFAULT_MAPPING, load_mapping
-    from groundstation.joystick import JoystickInput, NoJoystickError
-
-    spec = load_mapping(DEFAULT_MAPPING if mapping is None else mapping)
-    try:
-        return OpenedInput(JoystickInput(spec, joystick_index), None)
-    except NoJoystickError as exc:
-        if not fallback:
-            raise
-        from groundstation.keyboard import KeyboardInput
-
-        try:
-            source = KeyboardInput(keyboard_fd, help_stream=stream)
-        except InputError as kb_exc:
-            raise InputError(
-                f"{exc.reason}, and the keyboard fallback is out too ({kb_exc.reason}): "
-                "plug a joystick in, run in a terminal, or use --script FILE"
-            ) from None
-        return OpenedInput(source, f"{exc.reason}: using the keyboard instead")

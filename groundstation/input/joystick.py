@@ -1,4 +1,4 @@
-"""Joystick input through pygame (SDL2), shaped by a mapping file (groundstation.input_mapping).
+"""Joystick input through pygame (SDL2), shaped by a mapping file (groundstation.input.mapping).
 
 Headless: SDL's joystick subsystem needs no display, but the joystick's state only moves when
 SDL pumps its events, and pygame pumps only with its video subsystem up. ``init_sdl_headless``
@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import os
 from types import ModuleType
+from typing import TYPE_CHECKING
 
-from groundstation.input_mapping import JoystickMapping
-from groundstation.operator_input import InputError, OperatorInput
+from groundstation.input.base import InputError, NoJoystickError, OperatorInput
+
+if TYPE_CHECKING:
+    from groundstation.input.mapping import JoystickMapping
 
 SOURCE = "joystick"
 _FALLBACK = "use --keyboard / --script FILE"
-
-
-class NoJoystickError(InputError):
-    """No joystick at the asked index (the keyboard or a script can stand in)."""
 
 
 def import_pygame() -> ModuleType:

@@ -30,7 +30,7 @@ import tty
 from dataclasses import dataclass
 from typing import TextIO
 
-from groundstation.operator_input import InputError, OperatorInput
+from groundstation.input.base import InputError, OperatorInput
 from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
 SOURCE = "keyboard"

@@ -26,6 +26,10 @@ File format (every key checked; see groundstation/mappings/gamepad.toml)::
 Shaping of a raw axis value r in [-1, 1] (clamped): x = -r if inverted; inside the deadband
 0, outside it rescaled so it still reaches +-1, ``x' = sign(x) (|x| - d) / (1 - d)``; then the
 usual RC expo ``y = (1 - e) x' + e x'^3``; the reference is ``y * max``.
+
+The file's tables are checked by pydantic models (the ranges are declared once, on their
+fields) and the first problem, in the order of the file's tables, is raised as a one-line
+MappingError naming the file and the key.
 """
 
 from __future__ import annotations
@@ -33,19 +37,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from groundstation.operator_input import InputError, read_toml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic.fields import FieldInfo
+from pydantic_core import ErrorDetails
+
+from groundstation.input.base import MAX_LATERAL_DEG, InputError, read_toml
 from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
-MAPPINGS_DIR = Path(__file__).resolve().parent / "mappings"
+MAPPINGS_DIR = Path(__file__).resolve().parents[1] / "mappings"
 DEFAULT_MAPPING = MAPPINGS_DIR / "gamepad.toml"
 """The mapping used when none is named: an Xbox-layout gamepad under SDL."""
-
-MAX_LATERAL_DEG = 90.0
-"""Largest lateral full scale a mapping may ask for (the session clamps to the rover's limit)."""
-
-BUTTON_ROLES = ("enable", "arm", "disarm", "estop")
 
 
 class MappingError(InputError):
@@ -112,78 +123,160 @@ class JoystickMapping:
         return max(self.buttons.values())
 
 
-def _fail(origin: str, where: str, problem: str) -> MappingError:
-    return MappingError(f"mapping {origin}: {where} {problem}")
+Index = Annotated[int, Field(strict=True, ge=0)]
+"""An SDL axis or button index (an integer, not a bool)."""
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+"""A finite TOML integer or float (not a bool), read as a float."""
+Deadband = Annotated[Number, Field(ge=0.0, lt=1.0)]
+Expo = Annotated[Number, Field(ge=0.0, le=1.0)]
 
 
-def _check_keys(origin: str, where: str, table: dict[str, Any], allowed: tuple[str, ...]) -> None:
-    for key in table:
-        if key not in allowed:
-            raise _fail(
-                origin, f"{where}{key}", f"is not a mapping key (known: {', '.join(allowed)})"
-            )
-    for key in allowed:
-        if key not in table:
-            raise _fail(origin, f"{where}{key}", "is missing")
+class _Table(BaseModel):
+    """A table of the mapping file: every key known and every key given."""
+
+    model_config = ConfigDict(extra="forbid")
 
 
-def _number(origin: str, where: str, value: Any, lo: float, hi: float, hi_open: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(origin, where, f"must be a number, got {value!r}")
-    bad = value < lo or (value >= hi if hi_open else value > hi)
-    if bad:
-        top = f"< {hi:g}" if hi_open else f"<= {hi:g}"
-        raise _fail(origin, where, f"must be >= {lo:g} and {top}, got {value:g}")
-    return float(value)
+class _SpeedTable(_Table):
+    """[speed]: the axis read as the speed reference, m/s."""
+
+    axis: Index
+    max_mps: Annotated[Number, Field(gt=0.0, le=MANUAL_SPEED_FULL_SCALE_MPS)]
+    deadband: Deadband
+    expo: Expo
+    invert: Annotated[bool, Field(strict=True)]
 
 
-def _index(origin: str, where: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise _fail(origin, where, f"must be an index >= 0, got {value!r}")
-    return value
+class _LateralTable(_Table):
+    """[lateral]: the axis read as the lateral joint angle reference, degrees."""
+
+    axis: Index
+    max_deg: Annotated[Number, Field(gt=0.0, le=MAX_LATERAL_DEG)]
+    deadband: Deadband
+    expo: Expo
+    invert: Annotated[bool, Field(strict=True)]
 
 
-def _axis(origin: str, section: str, table: Any, scale_key: str, scale_max: float) -> AxisMap:
-    if not isinstance(table, dict):
-        raise _fail(origin, f"[{section}]", "must be a table")
-    _check_keys(origin, f"[{section}] ", table, ("axis", scale_key, "deadband", "expo", "invert"))
-    full = _number(origin, f"[{section}] {scale_key}", table[scale_key], 0.0, scale_max, False)
-    if full <= 0.0:
-        raise _fail(origin, f"[{section}] {scale_key}", "must be > 0")
-    if not isinstance(table["invert"], bool):
-        raise _fail(
-            origin, f"[{section}] invert", f"must be true or false, got {table['invert']!r}"
-        )
-    return AxisMap(
-        axis=_index(origin, f"[{section}] axis", table["axis"]),
-        full_scale=full,
-        deadband=_number(origin, f"[{section}] deadband", table["deadband"], 0.0, 1.0, True),
-        expo=_number(origin, f"[{section}] expo", table["expo"], 0.0, 1.0, False),
-        invert=table["invert"],
-    )
+class _ButtonsTable(_Table):
+    """[buttons]: role -> SDL button index, each button used once."""
+
+    enable: Index
+    arm: Index
+    disarm: Index
+    estop: Index
+
+    @model_validator(mode="after")
+    def _all_different(self) -> _ButtonsTable:
+        seen: dict[int, str] = {}
+        for role, index in self.model_dump().items():
+            if index in seen:
+                raise ValueError(f"[buttons] {role} is button {index}, already {seen[index]}")
+            seen[index] = role
+        return self
+
+
+class _MappingFile(_Table):
+    """The whole file; [lateral] may not reuse the speed axis."""
+
+    name: Annotated[str, Field(strict=True)]
+    speed: _SpeedTable
+    lateral: _LateralTable
+    buttons: _ButtonsTable
+
+    @field_validator("lateral")
+    @classmethod
+    def _not_the_speed_axis(cls, lateral: _LateralTable, info: ValidationInfo) -> _LateralTable:
+        speed = info.data.get("speed")  # absent when [speed] itself is bad
+        if speed is not None and lateral.axis == speed.axis:
+            raise ValueError(f"[lateral] axis is the speed axis too ({speed.axis})")
+        return lateral
+
+
+BUTTON_ROLES = tuple(_ButtonsTable.model_fields)
+"""The button roles, in the order of the [buttons] table: enable, arm, disarm, estop."""
+
+
+def _order(err: ErrorDetails, data: dict[str, Any]) -> tuple[tuple[int, int], ...]:
+    """Sort key putting first the problem a reader meets first: in each table its unknown keys
+    (in file order), then its missing keys, then its entries (in field order)."""
+    key: list[tuple[int, int]] = []
+    table: Any = data
+    model: Any = _MappingFile
+    loc = err["loc"]
+    for depth, part in enumerate(loc):
+        fields = list(model.model_fields)
+        last = depth == len(loc) - 1
+        if last and err["type"] == "extra_forbidden":
+            key.append((0, list(table).index(part)))
+        elif last and err["type"] == "missing":
+            key.append((1, fields.index(part)))
+        else:
+            key.append((2, fields.index(part)))
+        if not last:
+            table, model = table[part], model.model_fields[part].annotation
+    return tuple(key)
+
+
+def _range(field: FieldInfo, value: float) -> str:
+    """``must be ...`` for a number outside the field's declared range."""
+    bound = {
+        name: getattr(m, name)
+        for m in field.metadata
+        for name in ("ge", "gt", "le", "lt")
+        if hasattr(m, name)
+    }
+    if "gt" in bound and value == bound["gt"]:
+        return f"must be > {bound['gt']:g}"
+    top = f"< {bound['lt']:g}" if "lt" in bound else f"<= {bound['le']:g}"
+    return f"must be >= {bound.get('ge', bound.get('gt')):g} and {top}, got {value:g}"
+
+
+def _message(err: ErrorDetails) -> str:
+    """The one line (without the file) for a pydantic error on the mapping file."""
+    if err["type"] == "value_error":  # the cross-entry checks above say the whole line
+        return str(err["ctx"]["error"])
+    loc, value = err["loc"], err["input"]
+    model: Any = _MappingFile
+    prefix = ""
+    if len(loc) == 2:
+        model, prefix = model.model_fields[loc[0]].annotation, f"[{loc[0]}] "
+    key = str(loc[-1])
+    if err["type"] == "extra_forbidden":
+        return f"{prefix}{key} is not a mapping key (known: {', '.join(model.model_fields)})"
+    if err["type"] == "missing":
+        return f"{prefix}{key} is missing"
+    field = model.model_fields[key]
+    kind = field.annotation
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return f"[{key}] must be a table"
+    where = f"{prefix}{key}"
+    if kind is str:
+        return f"{where} must be a string"
+    if kind is bool:
+        return f"{where} must be true or false, got {value!r}"
+    if kind is int:
+        return f"{where} must be an index >= 0, got {value!r}"
+    if err["type"] in ("float_type", "finite_number"):
+        return f"{where} must be a number, got {value!r}"
+    return f"{where} {_range(field, value)}"
 
 
 def parse_mapping(data: dict[str, Any], origin: str) -> JoystickMapping:
     """A JoystickMapping from a parsed TOML table; ``origin`` names it in errors. Raises
     MappingError (one line naming the key) for an unknown, missing or bad entry."""
-    _check_keys(origin, "", data, ("name", "speed", "lateral", "buttons"))
-    if not isinstance(data["name"], str):
-        raise _fail(origin, "name", "must be a string")
-    speed = _axis(origin, "speed", data["speed"], "max_mps", MANUAL_SPEED_FULL_SCALE_MPS)
-    lateral = _axis(origin, "lateral", data["lateral"], "max_deg", MAX_LATERAL_DEG)
-    if speed.axis == lateral.axis:
-        raise _fail(origin, "[lateral] axis", f"is the speed axis too ({speed.axis})")
-    table = data["buttons"]
-    if not isinstance(table, dict):
-        raise _fail(origin, "[buttons]", "must be a table")
-    _check_keys(origin, "[buttons] ", table, BUTTON_ROLES)
-    buttons = {role: _index(origin, f"[buttons] {role}", table[role]) for role in BUTTON_ROLES}
-    seen: dict[int, str] = {}
-    for role, index in buttons.items():
-        if index in seen:
-            raise _fail(origin, f"[buttons] {role}", f"is button {index}, already {seen[index]}")
-        seen[index] = role
-    return JoystickMapping(data["name"], speed, lateral, buttons, origin)
+    try:
+        table = _MappingFile.model_validate(data)
+    except ValidationError as exc:
+        first = min(exc.errors(), key=lambda err: _order(err, data))
+        raise MappingError(f"mapping {origin}: {_message(first)}") from None
+    sp, lat = table.speed, table.lateral
+    return JoystickMapping(
+        name=table.name,
+        speed=AxisMap(sp.axis, sp.max_mps, sp.deadband, sp.expo, sp.invert),
+        lateral=AxisMap(lat.axis, lat.max_deg, lat.deadband, lat.expo, lat.invert),
+        buttons=table.buttons.model_dump(),
+        origin=origin,
+    )
 
 
 def load_mapping(path: str | Path) -> JoystickMapping:

@@ -14,8 +14,9 @@ Format (every key checked; times in s from the script's start, which is the firs
     kill = []                        # motors off at once
 
 Speeds are within +-2.5 m/s (MANUAL_CONTROL's full scale), lateral references within +-90 deg
-(the session clamps to the rover's limit). ``parse_script`` is pure; ScriptInput reads the
-file and keeps the clock origin.
+(the session clamps to the rover's limit). ``parse_script`` is pure (a pydantic model checks
+the table; the ranges are declared once, on its fields); ScriptInput reads the file and keeps
+the clock origin.
 """
 
 from __future__ import annotations
@@ -24,13 +25,16 @@ import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from groundstation.operator_input import InputError, OperatorInput, read_toml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic_core import ErrorDetails
+
+from groundstation.input.base import MAX_LATERAL_DEG, InputError, OperatorInput, read_toml
 from protocol.codec import MANUAL_SPEED_FULL_SCALE_MPS
 
 SOURCE = "script"
-SCRIPTS_DIR = Path(__file__).resolve().parent / "scripts"
+SCRIPTS_DIR = Path(__file__).resolve().parents[1] / "scripts"
 PRESS_KINDS = ("arm", "disarm", "estop", "kill")
 KEYS = ("duration", "reference", "enable", *PRESS_KINDS)
 
@@ -69,75 +73,117 @@ class Script:
         return any(after < p <= upto for p in self.presses[kind])
 
 
-def _fail(origin: str, where: str, problem: str) -> ScriptError:
-    return ScriptError(f"script {origin}: {where} {problem}")
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+"""A finite TOML integer or float (not a bool), read as a float."""
+Seconds = Annotated[Number, Field(ge=0.0)]
+"""A time from the script's start, s."""
+SpeedMps = Annotated[Number, Field(ge=-MANUAL_SPEED_FULL_SCALE_MPS, le=MANUAL_SPEED_FULL_SCALE_MPS)]
+LateralDeg = Annotated[Number, Field(ge=-MAX_LATERAL_DEG, le=MAX_LATERAL_DEG)]
 
 
-def _num(origin: str, where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(origin, where, f"must be a finite number, got {value!r}")
-    return float(value)
+class _ScriptFile(BaseModel):
+    """The script file's table, its fields in the order they are checked (KEYS lists them in
+    the order the format gives them)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    reference: list[tuple[Seconds, SpeedMps, LateralDeg]] = []
+    enable: list[tuple[Seconds, Seconds]] = []
+    arm: list[Seconds] = []
+    disarm: list[Seconds] = []
+    estop: list[Seconds] = []
+    kill: list[Seconds] = []
+    duration: Annotated[Number, Field(gt=0.0)] | None = None
+
+    @field_validator("reference")
+    @classmethod
+    def _times_increase(cls, rows: list[tuple[float, float, float]]) -> list:
+        for i in range(1, len(rows)):
+            if rows[i][0] <= rows[i - 1][0]:
+                raise ValueError(
+                    f"reference[{i}] time {rows[i][0]:g} s is not after the row before"
+                )
+        return rows
+
+    @field_validator("enable")
+    @classmethod
+    def _windows_end_after_they_start(cls, rows: list[tuple[float, float]]) -> list:
+        for i, (a, b) in enumerate(rows):
+            if b <= a:
+                raise ValueError(f"enable[{i}] t_to {b:g} s must be after t_from {a:g} s")
+        return rows
 
 
-def _time(origin: str, where: str, value: Any) -> float:
-    t = _num(origin, where, value)
-    if t < 0.0:
-        raise _fail(origin, where, f"is a time and must be >= 0 s, got {t:g}")
-    return t
+_COLUMNS = {"reference": ("time", "speed_mps", "lateral_deg"), "enable": ("t_from", "t_to")}
+"""The names of a row's numbers, for messages."""
+_RANGES = {
+    "speed_mps": "must be within +-{:g} m/s",
+    "lateral_deg": "must be within +-{:g} deg",
+    "duration": "must be > {:g} s",
+}
+"""What a number out of its range must be; every other number is a time."""
+_NOT_A_NUMBER = ("float_type", "finite_number")
+_NOT_A_ROW = ("tuple_type", "too_short", "too_long", "missing")
 
 
-def _rows(origin: str, key: str, value: Any, width: int) -> list[list[Any]]:
-    if not isinstance(value, list):
-        raise _fail(origin, key, "must be a list")
-    for i, row in enumerate(value):
-        if not isinstance(row, list) or len(row) != width:
-            raise _fail(origin, f"{key}[{i}]", f"must be a list of {width} numbers, got {row!r}")
-    return value
+def _order(err: ErrorDetails, data: dict[str, Any]) -> tuple:
+    """Sort key putting first the problem a reader meets first: unknown keys (in file order),
+    then the entries in field order; in a list of rows every row's shape before any row's
+    numbers, and in a row its time, then the other numbers' types, then their ranges."""
+    loc = err["loc"]
+    if err["type"] == "extra_forbidden":
+        return ((0, list(data).index(loc[0])),)
+    key: list[tuple[int, ...]] = [(1, list(_ScriptFile.model_fields).index(str(loc[0])))]
+    if len(loc) == 1:
+        return tuple(key)
+    if loc[0] in _COLUMNS and (len(loc) == 2 or err["type"] == "missing"):
+        return (*key, (0, int(loc[1])))
+    column = int(loc[2]) if len(loc) == 3 else 0
+    rank = 0 if column == 0 else (1 if err["type"] in _NOT_A_NUMBER else 3) + column - 1
+    return (*key, (1, int(loc[1]), rank))
+
+
+def _message(err: ErrorDetails, data: dict[str, Any]) -> str:
+    """The one line (without the file) for a pydantic error on the script's table."""
+    loc, value = err["loc"], err["input"]
+    if err["type"] == "value_error":  # the validators above say the whole line
+        return str(err["ctx"]["error"])
+    key = str(loc[0])
+    if err["type"] == "extra_forbidden":
+        return f"{key} is not a script key (known: {', '.join(KEYS)})"
+    if len(loc) == 1 and err["type"] == "list_type":
+        what = "a list of press times, s" if key in PRESS_KINDS else "a list"
+        return f"{key} must be {what}"
+    columns = _COLUMNS.get(key, ())
+    if columns and (len(loc) == 2 or err["type"] in _NOT_A_ROW):
+        row = data[key][loc[1]]
+        return f"{key}[{loc[1]}] must be a list of {len(columns)} numbers, got {row!r}"
+    where = key if len(loc) == 1 else f"{key}[{loc[1]}]"
+    name = columns[int(loc[2])] if len(loc) == 3 else key
+    if len(loc) == 3:
+        where = f"{where} {name}"
+    if err["type"] in _NOT_A_NUMBER:
+        return f"{where} must be a finite number, got {value!r}"
+    limit = abs(next(iter(err["ctx"].values())))
+    problem = _RANGES.get(name, "is a time and must be >= {:g} s").format(limit)
+    return f"{where} {problem}, got {value:g}"
 
 
 def parse_script(data: dict[str, Any], origin: str) -> Script:
     """A Script from a parsed TOML table; ``origin`` names it in errors. Raises ScriptError
     (one line naming the entry) for an unknown key or a bad entry."""
-    for key in data:
-        if key not in KEYS:
-            raise _fail(origin, key, f"is not a script key (known: {', '.join(KEYS)})")
-    reference: list[tuple[float, float, float]] = []
-    for i, row in enumerate(_rows(origin, "reference", data.get("reference", []), 3)):
-        where = f"reference[{i}]"
-        t = _time(origin, f"{where} time", row[0])
-        v = _num(origin, f"{where} speed_mps", row[1])
-        lat = _num(origin, f"{where} lateral_deg", row[2])
-        if abs(v) > MANUAL_SPEED_FULL_SCALE_MPS:
-            raise _fail(origin, f"{where} speed_mps", f"must be within +-2.5 m/s, got {v:g}")
-        if abs(lat) > 90.0:
-            raise _fail(origin, f"{where} lateral_deg", f"must be within +-90 deg, got {lat:g}")
-        if reference and t <= reference[-1][0]:
-            raise _fail(origin, f"{where} time", f"{t:g} s is not after the row before")
-        reference.append((t, v, lat))
-    enable: list[tuple[float, float]] = []
-    for i, row in enumerate(_rows(origin, "enable", data.get("enable", []), 2)):
-        a = _time(origin, f"enable[{i}] t_from", row[0])
-        b = _time(origin, f"enable[{i}] t_to", row[1])
-        if b <= a:
-            raise _fail(origin, f"enable[{i}]", f"t_to {b:g} s must be after t_from {a:g} s")
-        enable.append((a, b))
-    presses: dict[str, tuple[float, ...]] = {}
-    for kind in PRESS_KINDS:
-        times = data.get(kind, [])
-        if not isinstance(times, list):
-            raise _fail(origin, kind, "must be a list of press times, s")
-        presses[kind] = tuple(sorted(_time(origin, f"{kind}[{i}]", t) for i, t in enumerate(times)))
+    try:
+        table = _ScriptFile.model_validate(data)
+    except ValidationError as exc:
+        first = min(exc.errors(), key=lambda err: _order(err, data))
+        raise ScriptError(f"script {origin}: {_message(first, data)}") from None
+    presses = {kind: tuple(sorted(getattr(table, kind))) for kind in PRESS_KINDS}
     last = max(
-        [0.0, *(r[0] for r in reference), *(b for _, b in enable)]
+        [0.0, *(r[0] for r in table.reference), *(b for _, b in table.enable)]
         + [t for ts in presses.values() for t in ts]
     )
-    if "duration" in data:
-        duration = _num(origin, "duration", data["duration"])
-        if duration <= 0.0:
-            raise _fail(origin, "duration", f"must be > 0 s, got {duration:g}")
-    else:
-        duration = last + 1.0
-    return Script(tuple(reference), tuple(enable), presses, duration)
+    duration = last + 1.0 if table.duration is None else table.duration
+    return Script(tuple(table.reference), tuple(table.enable), presses, duration)
 
 
 def load_script(path: str | Path) -> Script:

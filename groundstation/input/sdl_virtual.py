@@ -14,7 +14,7 @@ import ctypes
 import os
 from pathlib import Path
 
-from groundstation.joystick import init_sdl_headless
+from groundstation.input.joystick import init_sdl_headless
 
 SDL_JOYSTICK_TYPE_GAMECONTROLLER = 1
 AXIS_MAX = 32767

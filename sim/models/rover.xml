@@ -6,8 +6,8 @@
   Kinematic chain (section 4.5.2):
     shell (free) -> differential (hinge about the main shaft, y) -> pendulum (hinge about x)
     the electronics box is welded to the differential, l_e = 0.0656 m above the centre.
-  Joint signs follow DESIGN.md: pendulum_forward > 0 swings the pendulum towards +x,
-  pendulum_lateral > 0 tilts it towards +y.
+  Joint signs follow docs/twin.md (conventions): pendulum_forward > 0 swings the pendulum
+  towards +x, pendulum_lateral > 0 tilts it towards +y.
 
   Differential (eq. 2.1-2.2, section 4.2): each motor drives one lateral shaft through a belt
   (shaft 2 reversed by its belt) and an 81:1 GP 42 C gearhead. In motor angles:
@@ -25,7 +25,7 @@
   <!-- noslip iterations make the (soft) sliding, torsional and rolling friction hold without
        creep: without them a rover at rest on a slope creeps under torques far below mu_roll N.
        The elliptic cone is the twin's contact law: sliding, torsion and rolling share one
-       friction budget (README "The contact law"). Gravity: table 4.1's 9.80665 m/s^2. -->
+       friction budget (docs/twin.md "The contact law"). Gravity: table 4.1's 9.80665 m/s^2. -->
   <option timestep="0.001" integrator="implicitfast" cone="elliptic" noslip_iterations="1"
           gravity="0 0 -9.80665"/>
 

@@ -47,6 +47,7 @@ Figures (truth interpolated from the trace at each SB_MOTORS time):
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import tempfile
@@ -60,20 +61,20 @@ from estimator.battery_calibration import (
     OCV_TEST_CURRENT_A,
     OCV_TEST_PULSE_S,
     OCV_TEST_REST_S,
-    CalibrationError,
     DividerCalibration,
     calibrate,
     fit_ocv_log,
     format_calibration,
-    parse_calibration,
 )
+from groundstation.calibration_file import read_calibration
 from protocol.codec import MavCodec, Message
 from sim.battery import BatteryPack, PackParams
 from sim.runner import run_scenario
-from sim.scenario import Scenario, load_scenario
+from sim.scenario import Scenario, ScenarioError, load_scenario
 from sim.sensors import AdcModel, ImuSpec
 from sim.sil import GroundLink, closed_loop_twin
 from sim.twin import Twin
+from spherebench.output import emit
 
 DEFAULT_SCENARIO = "battery_mission_60min"
 HEAVY_SCENARIO = "battery_mission_heavy"
@@ -136,19 +137,6 @@ def simulated_calibration(
         if CAL_FROM_S <= m.time_boot_ms / 1000.0 < CAL_UNTIL_S
     ]
     return calibrate(reading, tele, "simulated DMM, 0.1 % + 2 digits (10 mV)")
-
-
-def read_calibration(path: str | Path) -> DividerCalibration:
-    """A calibration file (TOML, :mod:`estimator.battery_calibration`); one-line errors."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationError(
-            f"{p}: cannot read the calibration file ({getattr(exc, 'strerror', None) or exc}); "
-            "give the path of the TOML written at calibration"
-        ) from None
-    return parse_calibration(text, str(p))
 
 
 def simulated_ocv_test(
@@ -427,3 +415,34 @@ def format_battery(r: dict[str, Any]) -> str:
     if "heavy" in r:
         lines += ["", "heavy mission:"] + ["  " + x for x in format_battery(r["heavy"]).split("\n")]
     return "\n".join(lines)
+
+
+def cmd_bench_battery(args: argparse.Namespace) -> int:
+    """``spherebench bench battery``: the battery estimator against the twin on a mission; exit
+    1 when a target is missed."""
+    try:
+        report = bench_battery(args.scenario, calibration=args.calibration)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ScenarioError(str(exc)) from None
+    emit(report, args.json, [format_battery(report)], drop=())
+    t = report["targets"]
+    ok = [report[k] is not None and report[k] <= t[k] for k in t]
+    return 0 if all(ok) else 1
+
+
+def add_parsers(bsub: argparse._SubParsersAction) -> None:
+    """Add ``battery`` to the ``bench`` subparsers."""
+    bbat = bsub.add_parser("battery", help="battery estimator against the twin on a mission")
+    bbat.add_argument(
+        "--scenario", default="battery_mission_60min", help="closed-loop scenario file or name"
+    )
+    bbat.add_argument(
+        "--battery-calibration",
+        "--calibration",  # the old name, kept
+        dest="calibration",
+        metavar="FILE.toml",
+        help="the pack voltage divider's calibration, as `gcs --battery-calibration` takes it "
+        "(default: simulate the voltmeter reading)",
+    )
+    bbat.add_argument("--json", action="store_true", help="print the report as JSON")
+    bbat.set_defaults(func=cmd_bench_battery)

@@ -44,6 +44,8 @@ from protocol.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, MavCodec, dialect
 from protocol.nrf24 import AIR_RATES_BPS, LinkConfig
 from protocol.telemetry import frames_per_s
 from protocol.tlog import read_tlog
+from sim.scenario import ScenarioError
+from spherebench.output import emit
 
 ROVER = "bench"
 LATENCY_TARGET_S = 0.010
@@ -57,7 +59,7 @@ CEILING_X = 100.0
 BATCH_HZ = 100.0
 """Samples per second the twin publishes (one per firmware tick)."""
 ACK_TIMEOUT_S = 0.5
-GOLDEN_TLOG = Path(__file__).resolve().parent.parent / "tests" / "data" / "demo_4s.tlog"
+GOLDEN_TLOG = Path(__file__).resolve().parents[2] / "tests" / "data" / "demo_4s.tlog"
 
 
 def modelled_air_time_s(up_frame: int, down_frame: int, config: LinkConfig) -> float:
@@ -78,11 +80,11 @@ def _cpu_s(pid: int) -> float:
 
 
 class BridgeProcess:
-    """The bridge in its own process (``python -m spherebench.bench_bridge --serve``)."""
+    """The bridge in its own process (``python -m spherebench.bench.bridge --serve``)."""
 
     def __init__(self, listen: str, connect: str) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "spherebench.bench_bridge", "--serve",
+            [sys.executable, "-m", "spherebench.bench.bridge", "--serve",
              "--listen", listen, "--connect", connect],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
@@ -383,7 +385,7 @@ def _serve(listen: str, connect: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m spherebench.bench_bridge --serve``: the bench's bridge process."""
+    """``python -m spherebench.bench.bridge --serve``: the bench's bridge process."""
     p = argparse.ArgumentParser(description="the bridge process of spherebench bench bridge")
     p.add_argument("--serve", action="store_true", required=True)
     p.add_argument("--listen", required=True)
@@ -394,3 +396,24 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def cmd_bench_bridge(args: argparse.Namespace) -> int:
+    """``spherebench bench bridge``: command latency and routed frames/s through the bridge on
+    loopback Zenoh; exit 1 when a target is missed."""
+    if args.seconds <= 0:
+        raise ScenarioError(f"--seconds must be > 0, got {args.seconds}")
+    if args.commands < 1:
+        raise ScenarioError(f"--commands must be >= 1, got {args.commands}")
+    report = bench_bridge(seconds=args.seconds, commands=args.commands)
+    emit(report, args.json)
+    return 0 if report["all_pass"] else 1
+
+
+def add_parsers(bsub: argparse._SubParsersAction) -> None:
+    """Add ``bridge`` to the ``bench`` subparsers."""
+    bb = bsub.add_parser("bridge", help="command latency and frames/s through the Zenoh bridge")
+    bb.add_argument("--seconds", type=float, default=3.0, help="length of the throughput run")
+    bb.add_argument("--commands", type=int, default=300, help="commands timed for latency")
+    bb.add_argument("--json", action="store_true", help="print the report as JSON")
+    bb.set_defaults(func=cmd_bench_bridge)

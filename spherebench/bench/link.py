@@ -18,6 +18,7 @@ counting the partly filled packets and the uplink's ack payloads. A rate fits wh
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -32,6 +33,8 @@ from protocol.nrf24 import (
     Nrf24Link,
 )
 from protocol.telemetry import DEFAULT_STREAMS, DOWN, UP, Stream, frames_per_s, load_bytes_per_s
+from sim.scenario import ScenarioError
+from spherebench.output import emit
 
 TICK_S = 0.01  # firmware control period: streams are written on this grid, s
 MEAN_BURST = 4.0  # packets on air
@@ -213,3 +216,23 @@ def format_report(r: dict) -> list[str]:
             f"of air time (>= {100 * HEADROOM_NEEDED:.0f} % needed)"
         )
     return lines
+
+
+def cmd_bench_link(args: argparse.Namespace) -> int:
+    """``spherebench bench link``: the default telemetry set against each NRF24 air rate; exit 1
+    when it does not fit 250 kbps with the headroom it needs."""
+    try:
+        report = bench_link(duration_s=args.duration, seed=args.seed)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    emit(report, args.json)
+    return 0 if 250_000 in report["fits"] else 1
+
+
+def add_parsers(bsub: argparse._SubParsersAction) -> None:
+    """Add ``link`` to the ``bench`` subparsers."""
+    bl = bsub.add_parser("link", help="default telemetry against each NRF24 air rate")
+    bl.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    bl.add_argument("--seed", type=int, default=1, help="loss seed (default 1)")
+    bl.add_argument("--json", action="store_true", help="print the report as JSON")
+    bl.set_defaults(func=cmd_bench_link)

@@ -72,7 +72,7 @@ def mission_scenario(minutes: float, radio: str = "nrf24") -> Any:
 def make_mission_log(path: Path, minutes: float, radio: str = "nrf24") -> dict[str, Any]:
     """Record ``mission_scenario(minutes, radio)`` to the mission log ``path`` (+ sidecar);
     what record-tlog reports, plus ``wall_s`` (s) and the radio used."""
-    from spherebench.record_tlog import record_tlog_file
+    from spherebench.commands.record_tlog import record_tlog_file
 
     sc = mission_scenario(minutes, radio)
     t0 = time.perf_counter()
@@ -136,9 +136,9 @@ def _stage(name: str, wall_s: float, frames: int, length_s: float) -> dict[str, 
 
 
 def time_read(path: Path) -> dict[str, Any]:
-    """Read and index the log as the replay endpoint opens it (spherebench.replay
+    """Read and index the log as the replay endpoint opens it (spherebench.commands.replay
     open_replay); wall s, frames indexed, recorded length s."""
-    from spherebench.replay import open_replay
+    from spherebench.commands.replay import open_replay
 
     t0 = time.perf_counter()
     ep = open_replay(path, 1.0, 0.0, clock=lambda: 0.0)
@@ -152,7 +152,7 @@ def time_decode(path: Path) -> dict[str, Any]:
     """Play the log through the replay endpoint on a virtual clock, as ``replay --fast``
     does, and decode the frames with a bare MavCodec: no ground station at all."""
     from protocol.codec import MavCodec
-    from spherebench.replay import FAST_STEP_S, open_replay
+    from spherebench.commands.replay import FAST_STEP_S, open_replay
 
     t0 = time.perf_counter()
     clock = [0.0]
@@ -172,8 +172,8 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
     """The replay as ``spherebench replay --fast --save rrd --viewer none`` builds it, with
     the StationParts named in ``off`` switched off; wall s from opening the station to the
     closed .rrd, frames the station took."""
-    from spherebench.gcs_cli import close_station, open_station
-    from spherebench.replay import Replay, replay_into
+    from spherebench.commands.gcs import close_station, open_station
+    from spherebench.commands.replay import Replay, replay_into
 
     t0 = time.perf_counter()
     replay = Replay(path, fast=True)  # as cmd_replay: the log is opened before the view
@@ -195,12 +195,14 @@ def time_station(path: Path, off: tuple[str, ...], rrd: Path, name: str) -> dict
 
 def time_command(path: Path, rrd: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """``spherebench replay PATH --fast --save rrd --viewer none --json`` in this process
-    (the CLI's own parser and function); its stage (wall s around the command) and summary.
-    BenchReplayError with the command's own line when it fails."""
-    from spherebench.cli import build_parser
+    (the command's own parser and function); its stage (wall s around the command) and
+    summary. BenchReplayError with the command's own line when it fails."""
+    from spherebench.commands import replay as replay_command
 
+    parser = argparse.ArgumentParser(prog="spherebench")
+    replay_command.add_parsers(parser.add_subparsers(dest="command", required=True))
     argv = ["replay", str(path), "--fast", "--save", str(rrd), "--viewer", "none", "--json"]
-    args = build_parser().parse_args(argv)
+    args = parser.parse_args(argv)
     out, err = io.StringIO(), io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

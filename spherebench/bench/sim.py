@@ -14,6 +14,7 @@ is not a fair one. The replay is checked to end in the same state.
 
 from __future__ import annotations
 
+import argparse
 import time
 from dataclasses import replace
 
@@ -27,6 +28,7 @@ from sim.sensor_suite import DEFAULT_IMU_RATE_HZ
 from sim.sensors import ImuSpec
 from sim.sil import closed_loop_twin
 from sim.twin import Twin
+from spherebench.output import emit
 
 BENCH_SCENARIO = "bench_drive"
 CLOSED_LOOP_SCENARIO = "bench_closed_loop"
@@ -124,3 +126,19 @@ def bench_sim(duration_s: float = 60.0, repeats: int = 3) -> dict:
         )
     out["lines"] = lines
     return out
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    """``spherebench bench sim``: the twin's speed against bare mj_step on the same model."""
+    report = bench_sim(duration_s=args.duration, repeats=args.repeats)
+    emit(report, args.json, drop=())
+    return 0
+
+
+def add_parsers(bsub: argparse._SubParsersAction) -> None:
+    """Add ``sim`` to the ``bench`` subparsers."""
+    bs = bsub.add_parser("sim", help="twin speed against bare mj_step on the same model")
+    bs.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
+    bs.add_argument("--repeats", type=int, default=3, help="runs per measurement (best is kept)")
+    bs.add_argument("--json", action="store_true", help="print the report as JSON")
+    bs.set_defaults(func=cmd_bench_sim)

@@ -12,7 +12,7 @@ HEARTBEAT, arm command, MANUAL_CONTROL at 25 Hz), the battery estimator and the 
 Lockstep, not Zenoh-paced: live, the ground station's clocks (25 Hz commands, 3.5 s link
 loss, 10 s battery debounce) are wall-clock; compressed into a CI-length run they would shrink
 against the rover's 0.5 s failsafe. In lockstep both share one simulated clock, exact at any
-speed (README "Faults"). ``--rate X`` paces it at X times real time (0: flat out).
+speed (docs/faults.md). ``--rate X`` paces it at X times real time (0: flat out).
 
 Figures: ``memory_growth_pct`` (the process's resident set, VmRSS, median of the last three
 samples against the median of the first three after warm-up), ``frames_lost_unmodelled``
@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from protocol.codec import split_frames
-from spherebench.soak_figures import (
+from spherebench.bench.soak_figures import (
     FrameLedger,
     memory_growth_pct,
     stop_after_cut,
@@ -60,7 +60,7 @@ WARMUP_MAX_S = 300.0
 
 
 def mission_script(cycle: Sequence[Sequence[float]], minutes: float) -> dict[str, Any]:
-    """The ground station's script (groundstation.script_input format) for ``minutes`` of the
+    """The ground station's script (groundstation.input.script format) for ``minutes`` of the
     60-s reference ``cycle`` after the boot rest; the dead-man is held to the end."""
     mission_s = minutes * 60.0
     rows: list[list[float]] = [[0.0, 0.0, 0.0]]
@@ -183,7 +183,7 @@ def run_soak(
     times real time (0: as fast as possible); ``log_dir``: keep the mission log there."""
     from estimator.battery import BatteryEstimator, EstimatorParams
     from estimator.pendulum import PendulumKalman
-    from groundstation.script_input import ScriptInput
+    from groundstation.input.script import ScriptInput
     from groundstation.session import GcsSession
     from groundstation.station import GroundStation, StationParts
     from protocol.mission_log import MissionLogWriter, MissionMeta

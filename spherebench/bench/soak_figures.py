@@ -1,4 +1,4 @@
-"""Pure figures of ``spherebench bench soak`` (spherebench/bench_soak.py): the frame ledger
+"""Pure figures of ``spherebench bench soak`` (spherebench/bench/soak.py): the frame ledger
 that tells modelled radio loss from frames lost anywhere else, the stop after the link cut from
 sampled truth and its closed-form bounds, and the memory growth after warm-up. Values in,
 values out: no clock, no I/O.
@@ -17,7 +17,7 @@ from protocol.codec import split_frames
 from protocol.nrf24 import Arrival
 
 TARGET_SETTLE_S = 6.0
-"""README target: 2 % settling of a 2.5 m/s speed step (the braking from cruise is one)."""
+"""docs/firmware.md target: 2 % settling of a 2.5 m/s speed step (braking from cruise is one)."""
 
 
 class FrameLedger:
@@ -183,7 +183,7 @@ def stop_bounds(
     (sim.firmware.default_params names): the last command is at most one command period old at
     the cut, so failsafe comes in [timeout - period, timeout + tick]; the speed reference then
     slews down at most at ``brake_decel_mps2``, so the path is at least the coasting plus
-    v0^2 / (2 a_slew); disarmed at most the failsafe, the README's 2 % settling target of a
+    v0^2 / (2 a_slew); disarmed at most the failsafe, docs/firmware.md's 2 % settling target of a
     2.5 m/s step and ``still_time_s`` later. With ``rolling_mass_kg`` also the physics' own
     bound, whatever the controller: braking at ``braking_limit_mps2`` from the earliest
     failsafe, time >= coasting + v0 / a and path >= coasting + v0^2 / (2 a). ``sample_s``:

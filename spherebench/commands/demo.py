@@ -25,7 +25,7 @@ from typing import Any
 
 from bridge.core import Bridge
 from bus.session import ZenohOptions, free_loopback_ports, open_session
-from groundstation.script_input import SCRIPTS_DIR
+from groundstation.input.script import SCRIPTS_DIR
 from sim.scenario import Scenario, load_scenario
 from spherebench.output import finite_json
 
@@ -41,7 +41,7 @@ def loopback_twin_and_bridge(
     """The live twin of ``scenario`` and a bridge routing to it, each on its own Zenoh peer
     session on a free 127.0.0.1 port (multicast scouting off), running while the block runs;
     yields (LiveTwin, Bridge, the bridge's endpoint for ground stations)."""
-    from spherebench.live import LiveTwin
+    from spherebench.commands.twin import LiveTwin
 
     p_twin, p_bridge = free_loopback_ports(2)
     twin_ep, bridge_ep = f"tcp/127.0.0.1:{p_twin}", f"tcp/127.0.0.1:{p_bridge}"
@@ -68,8 +68,8 @@ def run_demo(
     """Fly the demo mission (see the module docstring; ``script``: another mission script)
     with the twin at ``rate`` x real time; returns the ground station's summary with the files
     written."""
-    from spherebench.gcs_cli import run_gcs
-    from spherebench.mission_plot import plot_mission
+    from spherebench.commands.gcs import run_gcs
+    from spherebench.commands.mission_plot import plot_mission
 
     out.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario(SCENARIO)
@@ -91,3 +91,25 @@ def run_demo(
     summary["files"] = {k: str(out / f"demo.{k}") for k in ("tlog", "rrd", "json", "png")}
     (out / "demo.json").write_text(json.dumps(finite_json(summary), indent=2) + "\n")
     return summary
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``spherebench demo``: twin + bridge + ground station on loopback, a scripted mission,
+    its log, Rerun recording, summary and plot."""
+    from spherebench.commands.gcs import format_summary
+
+    summary = run_demo(Path(args.out), viewer=args.viewer)
+    print("\n".join(format_summary(summary)))
+    print("  wrote " + ", ".join(summary["files"].values()))
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``demo`` to the top-level subparsers."""
+    d = sub.add_parser("demo", help="twin + bridge + ground station on loopback (headless)")
+    d.add_argument("--out", default="out", help="output folder (default: out)")
+    d.add_argument(
+        "--viewer", choices=("none", "auto", "spawn", "web"), default="none",
+        help="Rerun viewer while it runs (default none: the .rrd is saved either way)",
+    )  # fmt: skip
+    d.set_defaults(func=cmd_demo)

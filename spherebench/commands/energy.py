@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
+
 from estimator import energy as en
+from spherebench.output import emit
 
 # (key, label, unit, thesis reference) in report order
 ROWS: tuple[tuple[str, str, str, str], ...] = (
@@ -97,3 +100,17 @@ def format_energy(report: dict) -> list[str]:
             f"{d['explanation']} ({expl})"
         )
     return lines
+
+
+def cmd_energy(args: argparse.Namespace) -> int:
+    """``spherebench energy``: chapter 3's power budget, formula against thesis."""
+    report = energy_report()
+    emit(report, args.json, format_energy(report), drop=())
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``energy`` to the top-level subparsers."""
+    e = sub.add_parser("energy", help="chapter 3's power budget: formula vs thesis")
+    e.add_argument("--json", action="store_true", help="print the budget as JSON")
+    e.set_defaults(func=cmd_energy)

@@ -1,10 +1,8 @@
-"""``spherebench gcs`` and ``spherebench replay``: the ground station, live and from a log.
+"""``spherebench gcs``: the ground station, live (``spherebench replay`` flies it from a log).
 
     spherebench gcs --rover R [--joystick | --keyboard | --script FILE] [--mapping FILE]
                     [--save FILE.rrd] [--viewer auto|spawn|web|none] [--log FILE.tlog]
                     [--mavlink-out udpout:HOST:PORT] [--connect EP]... [--duration S] [--json]
-    spherebench replay FILE.tlog [--speed X] [--from S] [--fast] [--save FILE.rrd]
-                    [--viewer ...] [--json]
 
 The live ground station connects to the bridge (default tcp/127.0.0.1:7448), sends the
 operator's input as MAVLink (groundstation.session), and shows, estimates and logs what comes
@@ -52,7 +50,7 @@ def battery_estimator(calibration: str | None = None) -> Any:
 
     if calibration is None:
         return BatteryEstimator(EstimatorParams.from_pack())
-    from spherebench.bench_battery import read_calibration
+    from groundstation.calibration_file import read_calibration
 
     gain = read_calibration(calibration).gain
     return BatteryEstimator(EstimatorParams.from_pack(voltage_scale=gain))
@@ -84,7 +82,7 @@ def open_station(
     session = None
     if with_session:
         from groundstation.session import GcsSession
-        from spherebench.keygen import gcs_signing
+        from spherebench.commands.keygen import gcs_signing
 
         session = GcsSession(**gcs_signing(args))
     return GroundStation(session, parts)
@@ -117,7 +115,7 @@ def _status_printer() -> Any:
 
 
 def _input(args: argparse.Namespace) -> Any:
-    from groundstation.operator_input import open_input
+    from groundstation.input import open_input
 
     kind = "script" if args.script else "keyboard" if args.keyboard else "joystick"
     opened = open_input(
@@ -174,7 +172,7 @@ def _mission_log(
     return MissionLogWriter(path, meta, versions=software_versions())
 
 
-def _one_line_errors(command: str, fn: Any) -> Any:
+def one_line_errors(command: str, fn: Any) -> Any:
     """``fn(args)`` with a bad value, file, device or endpoint reported as one line, exit 2."""
     from bridge.endpoint import EndpointError
 
@@ -192,7 +190,7 @@ def _one_line_errors(command: str, fn: Any) -> Any:
 def cmd_gcs(args: argparse.Namespace) -> int:
     """``spherebench gcs``: drive rover ``--rover`` through the bridge until the script ends,
     ``--duration`` passes or SIGINT / SIGTERM; prints the mission's summary."""
-    _report(run_gcs(args), args.json)
+    report_summary(run_gcs(args), args.json)
     return 0
 
 
@@ -201,24 +199,24 @@ def run_gcs(args: argparse.Namespace) -> dict:
     the mission's summary (GroundStation.summary, plus the log's path)."""
     from bus.session import check_rover
     from groundstation.app import ZenohGroundStation
-    from spherebench.live import stop_on_signals
+    from spherebench.commands.zenoh_args import stop_on_signals
 
     rover = check_rover(args.rover)
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    from spherebench.live import _options
+    from spherebench.commands.zenoh_args import zenoh_options
 
-    options = _options(args, [], [BRIDGE_DEFAULT_LISTEN])  # --mode client: the router's
+    options = zenoh_options(args, [], [BRIDGE_DEFAULT_LISTEN])  # --mode client: the router's
     connect = options.connect
     if args.mavlink_out is not None:
         from groundstation.mavlink_out import parse_mavlink_out
 
         parse_mavlink_out(args.mavlink_out)  # a bad value is refused before anything opens
-    from spherebench.keygen import gcs_signing
+    from spherebench.commands.keygen import gcs_signing
 
     gcs_signing(args)  # so is a bad signing key file
     if args.battery_calibration is not None:
-        from spherebench.bench_battery import read_calibration
+        from groundstation.calibration_file import read_calibration
 
         read_calibration(args.battery_calibration)  # a bad file is refused before anything opens
     started = time.time()
@@ -255,67 +253,8 @@ def run_gcs(args: argparse.Namespace) -> dict:
     return summary
 
 
-def cmd_replay(args: argparse.Namespace) -> int:
-    """``spherebench replay``: a mission log through the ground station as if live."""
-    from spherebench.live import stop_on_signals
-    from spherebench.replay import Replay, replay_into
-
-    path = Path(args.tlog)
-    replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view
-    if args.fast and args.viewer in ("auto", "web"):
-        # --fast is over in moments: a web server would be gone before anyone opened it
-        where = f"; open {args.save} with: rerun {args.save}" if args.save else ""
-        print(f"replay: --fast: no live viewer (it would quit at once){where}", file=sys.stderr)
-        args.viewer = "none"
-    started = time.time()
-    station = open_station(args, "replay", started, with_session=True)
-    progress = _replay_progress(not args.json)
-    stop = threading.Event()
-    wall0 = time.monotonic()
-    try:
-        with stop_on_signals(stop):
-            status = replay_into(station, replay, stop, progress.update)
-    finally:
-        progress.close()
-        close_station(station)
-    summary = station.summary()
-    summary["replay"] = {
-        "path": str(path),
-        "played_frames": status["played"],
-        "length_s": status["length_s"],
-        "wall_s": time.monotonic() - wall0,
-        "problem": status["problem"],
-    }
-    _report(summary, args.json)
-    return 0
-
-
-class _replay_progress:  # noqa: N801 - used like a function
-    """A tqdm bar over the log's recorded seconds (stderr, only on a terminal)."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.bar: Any = None
-        self.enabled = enabled and sys.stderr.isatty()
-        self.done = 0
-
-    def update(self, pos_s: float, length_s: float) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=round(length_s), unit="log s", file=sys.stderr, leave=False)
-        n = int(pos_s) - self.done
-        if n > 0:
-            self.bar.update(n)
-            self.done += n
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _report(summary: dict, as_json: bool) -> None:
+def report_summary(summary: dict, as_json: bool) -> None:
+    """Print a mission summary as JSON or as format_summary's lines."""
     if as_json:
         from spherebench.output import finite_json
 
@@ -361,13 +300,25 @@ def format_summary(s: dict) -> list[str]:
     return lines
 
 
-def add_parsers(sub: Any) -> None:
-    """The ``gcs`` and ``replay`` subcommands, added to ``spherebench``'s subparsers."""
-    from groundstation.mavlink_out import add_mavlink_out_argument
+def add_view_arguments(p: argparse.ArgumentParser) -> None:
+    """--save, --viewer and --battery-calibration: what the station shows and assumes, for
+    ``gcs`` and ``replay`` alike."""
     from groundstation.rerun_modes import MODES
-    from spherebench.live import add_zenoh_arguments
 
     views = [m for m in MODES if m != "memory"]
+    p.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
+    p.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
+    p.add_argument(
+        "--battery-calibration", metavar="FILE.toml",
+        help="the pack voltage divider's calibration (docs/groundstation.md: Battery estimate)",
+    )  # fmt: skip
+
+
+def add_parsers(sub: Any) -> None:
+    """Add ``gcs`` to the top-level subparsers."""
+    from groundstation.mavlink_out import add_mavlink_out_argument
+    from spherebench.commands.zenoh_args import add_zenoh_arguments
+
     g = sub.add_parser("gcs", help="the ground station: drive, watch, estimate, log")
     g.add_argument("--rover", required=True, help="rover name (the <rover> of the Zenoh keys)")
     src = g.add_mutually_exclusive_group()
@@ -376,16 +327,11 @@ def add_parsers(sub: Any) -> None:
     src.add_argument("--script", metavar="FILE.toml", help="scripted input, headless")
     g.add_argument("--mapping", metavar="FILE.toml", help="joystick mapping (default gamepad)")
     g.add_argument("--joystick-index", type=int, default=0, help="SDL joystick index")
-    g.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
-    g.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
-    g.add_argument(
-        "--battery-calibration", metavar="FILE.toml",
-        help="the pack voltage divider's calibration (README: Battery estimate)",
-    )  # fmt: skip
+    add_view_arguments(g)
     g.add_argument("--log", metavar="FILE.tlog", help="mission log (default missions/)")
     g.add_argument("--no-log", action="store_true", help="do not log the mission")
     add_mavlink_out_argument(g)
-    from spherebench.keygen import add_signing_argument
+    from spherebench.commands.keygen import add_signing_argument
 
     add_signing_argument(g)
     g.add_argument("--duration", type=float, help="stop after this many seconds")
@@ -397,22 +343,7 @@ def add_parsers(sub: Any) -> None:
     )
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_zenoh_arguments(g, "nothing", BRIDGE_DEFAULT_LISTEN)
-    g.set_defaults(func=_one_line_errors("gcs", cmd_gcs))
-
-    r = sub.add_parser("replay", help="a mission log through the ground station, as live")
-    r.add_argument("tlog", metavar="FILE.tlog", help="the mission log")
-    r.add_argument("--speed", type=float, default=1.0, help="x recorded pace (default 1)")
-    r.add_argument("--from", dest="from_s", type=float, default=0.0, help="start at S s")
-    r.add_argument("--fast", action="store_true", help="as fast as possible, unpaced")
-    r.add_argument("--save", metavar="FILE.rrd", help="write the Rerun recording here")
-    r.add_argument("--viewer", choices=views, default="auto", help="Rerun viewer (auto)")
-    r.add_argument(
-        "--battery-calibration", metavar="FILE.toml",
-        help="the pack voltage divider's calibration (README: Battery estimate)",
-    )  # fmt: skip
-    add_mavlink_out_argument(r)
-    r.add_argument("--json", action="store_true", help="print the summary as JSON")
-    r.set_defaults(func=_one_line_errors("replay", cmd_replay))
+    g.set_defaults(func=one_line_errors("gcs", cmd_gcs))
 
 
-__all__ = ["SessionError", "add_parsers", "cmd_gcs", "cmd_replay", "format_summary"]
+__all__ = ["SessionError", "add_parsers", "cmd_gcs", "format_summary"]

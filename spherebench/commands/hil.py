@@ -1,7 +1,7 @@
 """``spherebench hil --can INTERFACE:CHANNEL``: the twin's plant against a controller board on
 CAN (sim.hil_plant), python-can bus by configuration, paced to real time; prints the
-closed-loop metrics, the targets they meet (spherebench.targets, with 10 % allowed over CAN)
-and the CAN counters of both sides.
+closed-loop metrics, the targets they meet (spherebench.commands.targets, with 10 % allowed
+over CAN) and the CAN counters of both sides.
 """
 
 from __future__ import annotations
@@ -88,9 +88,9 @@ def close_bus(bus: Any) -> None:
 
 
 def target_checks(name: str, metrics: dict) -> list[dict]:
-    """The targets row of scenario ``name`` (spherebench.targets.ROWS), each check with its
+    """The targets row of scenario ``name`` (spherebench.commands.targets.ROWS), each check with its
     value, bound, the bound widened by HIL_TARGET_MARGIN, and whether it meets that."""
-    from spherebench.targets import ROWS
+    from spherebench.commands.targets import ROWS
 
     out = []
     for _, scenario, checks in ROWS:

@@ -1,8 +1,9 @@
-"""``spherebench keygen FILE``: a MAVLink v2 signing key file (SIGNING.md), and the ground
+"""``spherebench keygen FILE``: a MAVLink v2 signing key file (docs/signing.md), and the ground
 station's ``--signing-key FILE`` option; ``spherebench keygen --eeprom OUT.eep FILE``: the
 rover's EEPROM image of that key (Intel HEX for avrdude), in the layout of the firmware's
-avr/drivers/drv_sign_store.h. The I/O edge of protocol.signing: the random key, the files, the
-wall clock that starts the signing timestamp; the image itself is made by pure functions."""
+avr/drivers/drv_sign_store.h. The I/O edge of protocol.signing and protocol.key_record: the
+random key, the files, the wall clock that starts the signing timestamp; the image itself is
+made by protocol.key_record's pure functions."""
 
 from __future__ import annotations
 
@@ -14,96 +15,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+from protocol.key_record import eeprom_image, intel_hex
 from protocol.signing import (
     KEY_LEN,
     SigningKeyError,
-    check_key,
     load_key_file,
     timestamp_at,
     write_key_file,
     write_secret_file,
 )
-
-EEPROM_MAGIC = b"SBK1"
-"""The key record's first 4 bytes (drv_sign_store.h)."""
-EEPROM_KEY_RECORD_LEN = 38
-"""Key record: magic (4), key (32), CRC-16/CCITT-FALSE over both, little endian (2)."""
-EEPROM_RING_ADDR = 64
-"""EEPROM offset of the timestamp ring."""
-EEPROM_SLOT_LEN = 8
-"""A timestamp record: timestamp (6, little endian), CRC-8 over seq + timestamp, seq."""
-EEPROM_SLOTS = 128
-"""Slots in the ring (the record with sequence number s lives in slot s mod 128)."""
-EEPROM_IMAGE_LEN = EEPROM_RING_ADDR + EEPROM_SLOTS * EEPROM_SLOT_LEN
-"""Bytes of the image keygen writes (1088): key record, gap, the whole ring."""
-EEPROM_SIZE = 4096
-"""The ATmega2560's EEPROM, bytes."""
-TIMESTAMP_MAX = (1 << 48) - 1
-
-
-def crc16_ccitt_false(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) of ``data``."""
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021 if crc & 0x8000 else crc << 1) & 0xFFFF
-    return crc
-
-
-def crc8(data: bytes) -> int:
-    """CRC-8 (poly 0x07, init 0, no reflection, no final xor) of ``data``."""
-    crc = 0
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x07 if crc & 0x80 else crc << 1) & 0xFF
-    return crc
-
-
-def eeprom_key_record(key: bytes) -> bytes:
-    """The 38-byte key record of ``key`` (EEPROM offset 0). Raises SigningKeyError for a key
-    that is not 32 bytes or all zero."""
-    body = EEPROM_MAGIC + check_key(key)
-    return body + crc16_ccitt_false(body).to_bytes(2, "little")
-
-
-def eeprom_timestamp_record(seq: int, timestamp: int) -> bytes:
-    """The 8-byte ring record of sequence number ``seq`` (0..255) and ``timestamp`` (10 µs
-    units since 2015-01-01 UTC, 48 bits), in the order the firmware writes it."""
-    if not 0 <= seq <= 255:
-        raise ValueError(f"timestamp record sequence number out of 0..255: {seq}")
-    if not 0 <= timestamp <= TIMESTAMP_MAX:
-        raise ValueError(f"signing timestamp out of 48 bits: {timestamp}")
-    ts = timestamp.to_bytes(6, "little")
-    return ts + bytes((crc8(bytes((seq,)) + ts), seq))
-
-
-def eeprom_image(key: bytes, timestamp: int) -> bytes:
-    """The EEPROM's first EEPROM_IMAGE_LEN bytes for a freshly provisioned rover: the key
-    record, erased gap, and a ring holding one record (seq 0, ``timestamp``) with every other
-    slot erased (0xFF), so no record of an earlier key's ring can outrank it."""
-    image = bytearray(b"\xff" * EEPROM_IMAGE_LEN)
-    image[:EEPROM_KEY_RECORD_LEN] = eeprom_key_record(key)
-    image[EEPROM_RING_ADDR : EEPROM_RING_ADDR + EEPROM_SLOT_LEN] = eeprom_timestamp_record(
-        0, timestamp
-    )
-    return bytes(image)
-
-
-def intel_hex(data: bytes, base: int = 0, width: int = 16) -> str:
-    """``data`` at address ``base`` as Intel HEX text: data records of ``width`` bytes, then
-    the end-of-file record (addresses below 64 KB only: no extended address records)."""
-    if base < 0 or base + len(data) > 0x10000:
-        raise ValueError("Intel HEX without extended records: the data must fit below 64 KB")
-    lines = []
-    for off in range(0, len(data), width):
-        chunk = data[off : off + width]
-        addr = base + off
-        rec = bytes((len(chunk), addr >> 8, addr & 0xFF, 0x00)) + chunk
-        lines.append(f":{rec.hex().upper()}{(-sum(rec)) & 0xFF:02X}")
-    lines.append(":00000001FF")
-    return "\n".join(lines) + "\n"
 
 
 def write_eeprom_file(path: Path, key: bytes, timestamp: int, overwrite: bool = False) -> int:
@@ -153,7 +73,9 @@ def cmd_keygen(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"file": str(path), "mode": "0600", "bytes": KEY_LEN}))
     else:
-        print(f"keygen: {path}: {KEY_LEN}-byte signing key, mode 0600 (SIGNING.md: provisioning)")
+        print(
+            f"keygen: {path}: {KEY_LEN}-byte signing key, mode 0600 (docs/signing.md: provisioning)"
+        )
     return 0
 
 
@@ -192,7 +114,7 @@ def add_parsers(sub: Any) -> None:
         "--eeprom",
         metavar="OUT.eep",
         help="write the rover's EEPROM image of key file FILE as Intel HEX instead "
-        "(avrdude -U eeprom:w:OUT.eep:i; SIGNING.md)",
+        "(avrdude -U eeprom:w:OUT.eep:i; docs/signing.md)",
     )
     k.add_argument("--force", action="store_true", help="replace an existing file")
     k.add_argument("--json", action="store_true", help="print the result as JSON")

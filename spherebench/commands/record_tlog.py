@@ -12,8 +12,10 @@ would have recorded, losses included, and what ``replay:FILE.tlog`` plays back.
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -154,3 +156,37 @@ def record_tlog_file(
         "path": str(path),
         "sidecar": str(sidecar_path(path)),
     }
+
+
+def cmd_record_tlog(args: argparse.Namespace) -> int:
+    """``spherebench record-tlog``: a closed-loop scenario's mission log (what the ground
+    station sent and received) as a .tlog, in lockstep."""
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.duration is not None:
+        if args.duration <= 0:
+            raise ScenarioError(f"--duration must be > 0 s, got {args.duration}")
+        sc = replace(sc, duration=args.duration)
+    start = DEFAULT_START_UNIX_S if args.start_unix is None else args.start_unix
+    report = record_tlog_file(sc, Path(args.out), start)
+    types = ", ".join(f"{k} {v}" for k, v in report["frames_by_type"].items())
+    print(
+        f"wrote {report['path']}: {report['records']} records, {report['bytes']} bytes, "
+        f"{report['sim_seconds']:.1f} s of {report['scenario']} ({types})"
+    )
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``record-tlog`` to the top-level subparsers."""
+    r = sub.add_parser(
+        "record-tlog", help="record a closed-loop scenario's mission log (both ways) as .tlog"
+    )
+    r.add_argument("--scenario", required=True, help="scenario TOML file or built-in name")
+    r.add_argument("--out", required=True, metavar="FILE.tlog", help="the log to write")
+    r.add_argument("--duration", type=float, help="override the scenario's duration (s)")
+    r.add_argument(
+        "--start-unix", type=float, help="timestamp of t = 0, s since 1970 (default 2026-01-01)"
+    )
+    r.set_defaults(func=cmd_record_tlog)

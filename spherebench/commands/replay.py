@@ -1,4 +1,7 @@
-"""A recorded mission through the ground station, as if live: ``spherebench replay``.
+"""``spherebench replay``: a recorded mission through the ground station, as if live.
+
+    spherebench replay FILE.tlog [--speed X] [--from S] [--fast] [--save FILE.rrd]
+                    [--viewer ...] [--json]
 
 The log is played by the bridge's replay endpoint (bridge.replay_endpoint: indexed by time,
 seek by bisection, played once) and its frames go to a ``GroundStation`` exactly as the
@@ -12,14 +15,24 @@ and moves FAST_STEP_S of recorded time per poll, as fast as the ground station k
 
 from __future__ import annotations
 
+import argparse
+import sys
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from bridge.endpoint import EndpointContext, parse_endpoint
 from bridge.replay_endpoint import ReplayEndpoint
 from groundstation.station import GroundStation
+from spherebench.commands.gcs import (
+    add_view_arguments,
+    close_station,
+    one_line_errors,
+    open_station,
+    report_summary,
+)
 
 FAST_STEP_S = 0.2
 """Recorded seconds handed over per poll in a fast replay (about 40 frames)."""
@@ -95,3 +108,77 @@ def replay_into(
         return ep.status()
     finally:
         replay.close()
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``spherebench replay``: a mission log through the ground station as if live."""
+    from spherebench.commands.zenoh_args import stop_on_signals
+
+    path = Path(args.tlog)
+    replay = Replay(path, args.speed, args.from_s, args.fast)  # a bad log: refused before the view
+    if args.fast and args.viewer in ("auto", "web"):
+        # --fast is over in moments: a web server would be gone before anyone opened it
+        where = f"; open {args.save} with: rerun {args.save}" if args.save else ""
+        print(f"replay: --fast: no live viewer (it would quit at once){where}", file=sys.stderr)
+        args.viewer = "none"
+    started = time.time()
+    station = open_station(args, "replay", started, with_session=True)
+    progress = _replay_progress(not args.json)
+    stop = threading.Event()
+    wall0 = time.monotonic()
+    try:
+        with stop_on_signals(stop):
+            status = replay_into(station, replay, stop, progress.update)
+    finally:
+        progress.close()
+        close_station(station)
+    summary = station.summary()
+    summary["replay"] = {
+        "path": str(path),
+        "played_frames": status["played"],
+        "length_s": status["length_s"],
+        "wall_s": time.monotonic() - wall0,
+        "problem": status["problem"],
+    }
+    report_summary(summary, args.json)
+    return 0
+
+
+class _replay_progress:  # noqa: N801 - used like a function
+    """A tqdm bar over the log's recorded seconds (stderr, only on a terminal)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.bar: Any = None
+        self.enabled = enabled and sys.stderr.isatty()
+        self.done = 0
+
+    def update(self, pos_s: float, length_s: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(length_s), unit="log s", file=sys.stderr, leave=False)
+        n = int(pos_s) - self.done
+        if n > 0:
+            self.bar.update(n)
+            self.done += n
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``replay`` to the top-level subparsers."""
+    from groundstation.mavlink_out import add_mavlink_out_argument
+
+    r = sub.add_parser("replay", help="a mission log through the ground station, as live")
+    r.add_argument("tlog", metavar="FILE.tlog", help="the mission log")
+    r.add_argument("--speed", type=float, default=1.0, help="x recorded pace (default 1)")
+    r.add_argument("--from", dest="from_s", type=float, default=0.0, help="start at S s")
+    r.add_argument("--fast", action="store_true", help="as fast as possible, unpaced")
+    add_view_arguments(r)
+    add_mavlink_out_argument(r)
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r.set_defaults(func=one_line_errors("replay", cmd_replay))

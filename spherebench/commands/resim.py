@@ -113,7 +113,7 @@ def bench_writer(n_frames: int = 720_000) -> list[str]:
     from protocol.tlog import TlogWriter, read_tlog
     from spherebench.provenance import software_versions
 
-    golden = Path(__file__).resolve().parent.parent / "tests" / "data" / "demo_4s.tlog"
+    golden = Path(__file__).resolve().parents[2] / "tests" / "data" / "demo_4s.tlog"
     frames = [r.frame for r in read_tlog(golden.read_bytes())[0]]
     t0_us = 1_767_225_600_000_000
     with tempfile.TemporaryDirectory() as tmp:
@@ -215,11 +215,13 @@ def record_live(out: Path, seconds: float = 26.0, rover: str = "resim-live") -> 
 
 
 if __name__ == "__main__":
-    # uv run python -m spherebench.mission_cli bench-writer [N]
-    # uv run python -m spherebench.mission_cli record-live FILE.tlog [SECONDS]
+    # uv run python -m spherebench.commands.resim bench-writer [N]
+    # uv run python -m spherebench.commands.resim record-live FILE.tlog [SECONDS]
     if sys.argv[1:2] == ["bench-writer"]:
         print("\n".join(bench_writer(*(int(a) for a in sys.argv[2:3]))))
     elif sys.argv[1:2] == ["record-live"] and len(sys.argv) in (3, 4):
         print(record_live(Path(sys.argv[2]), *(float(a) for a in sys.argv[3:4]))["frames"])
     else:
-        sys.exit("usage: python -m spherebench.mission_cli bench-writer [N] | record-live FILE [S]")
+        sys.exit(
+            "usage: python -m spherebench.commands.resim bench-writer [N] | record-live FILE [S]"
+        )

@@ -24,7 +24,7 @@ from bus.session import ROUTER_DEFAULT_LISTEN
 
 def cmd_router(args: argparse.Namespace) -> int:
     """``spherebench router``: run the router until SIGINT / SIGTERM."""
-    from spherebench.live import stop_on_signals
+    from spherebench.commands.zenoh_args import stop_on_signals
 
     stop = threading.Event()
     with stop_on_signals(stop):  # from the start: a signal at any point is a clean stop

@@ -1,10 +1,12 @@
 """``spherebench targets``: run every closed-loop target scenario (the firmware core in the
 loop, sensor noise on), print twin against thesis against target, and plot the step and circle
-responses for the README.
+responses for docs/firmware.md.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -12,7 +14,8 @@ from pathlib import Path
 
 from hardware.rover import SHELL_RADIUS_M
 from sim.runner import RunResult, run_scenario
-from sim.scenario import load_scenario, with_timing_scale
+from sim.scenario import ScenarioError, load_scenario, with_timing_scale
+from spherebench.output import finite_json
 
 
 @dataclass(frozen=True)
@@ -193,3 +196,48 @@ def plot_targets(runs: dict[str, RunResult], out_dir: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
     return paths
+
+
+def cmd_targets(args: argparse.Namespace) -> int:
+    """``spherebench targets``: every closed-loop target scenario, twin vs thesis vs target;
+    exit 1 when a target is missed."""
+    from tqdm import tqdm
+
+    if args.seed < 0:
+        raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
+    with tqdm(total=len(ROWS), desc="targets", disable=args.json, leave=False) as bar:
+
+        def step(name: str) -> None:
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+        report = run_targets(seed=args.seed, progress=step, timing_scale=args.timing_scale)
+    runs = report.pop("_runs")
+    ok = all(c["pass"] for row in report["rows"] for c in row["checks"])
+    report["all_pass"] = ok
+    if args.plot:
+        report["plots"] = [str(p) for p in plot_targets(runs, Path(args.plot))]
+    if args.json:
+        print(json.dumps(finite_json(report), indent=2))
+    else:
+        print("\n".join(format_table(report)))
+        for p in report.get("plots", []):
+            print(f"  wrote {p}")
+    return 0 if ok else 1
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``targets`` to the top-level subparsers."""
+    t = sub.add_parser("targets", help="closed-loop targets: twin vs thesis vs target")
+    t.add_argument("--seed", type=int, default=1, help="sensor-noise seed (default 1)")
+    t.add_argument("--json", action="store_true", help="print the report as JSON")
+    t.add_argument(
+        "--timing-scale",
+        type=float,
+        default=None,
+        metavar="K",
+        help="[firmware] timing_scale for every scenario: 1 the Mega's delays (the scenarios' "
+        "default), 2 doubled, 0 the ideal loop",
+    )
+    t.add_argument("--plot", metavar="DIR", help="write speed_steps.png and circle.png here")
+    t.set_defaults(func=cmd_targets)

@@ -1,11 +1,8 @@
-"""The live processes over Zenoh: ``spherebench twin`` and ``spherebench bridge``.
+"""``spherebench twin``: the live twin over Zenoh (``spherebench bridge`` is its peer).
 
     spherebench twin --rover R [--scenario NAME|FILE] [--rate 1.0] [--duration S] [--quiet]
                      [--listen EP]... [--connect EP]... [--multicast-scouting]
                      [--mode peer|client] [--user NAME --password-file FILE]
-    spherebench bridge --rover R --endpoint twin [--quiet] [--listen EP]... [--connect EP]...
-                     [--multicast-scouting] [--mode peer|client]
-                     [--user NAME --password-file FILE]
 
 The twin runs the closed-loop twin (C firmware in the loop) paced to the wall clock (sim.live),
 behind the modelled NRF24 link, with the far side of its radio on the twin/* keys
@@ -25,32 +22,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
-import signal
-import sys
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
-from bridge.endpoint import ACCEPTED_FORMS, EndpointError
 from bus.session import (
-    BRIDGE_DEFAULT_LISTEN,
-    MODES,
-    ROUTER_DEFAULT_CONNECT,
     TWIN_DEFAULT_LISTEN,
     SessionError,
-    ZenohOptions,
-    check_endpoint,
-    check_options,
     check_rover,
     open_session,
-    read_password_file,
     undeclare_all,
 )
 from sim.scenario import Scenario, ScenarioError, load_scenario
 from sim.twin_link import ZenohGroundLink
+from spherebench.commands.zenoh_args import (
+    QUIET_HELP,
+    add_zenoh_arguments,
+    fail_line,
+    stop_on_signals,
+    zenoh_options,
+)
 
 DEFAULT_TWIN_SCENARIO = "demo"
 
@@ -140,48 +131,6 @@ class LiveTwin:
         self._close()
 
 
-def _options(args: argparse.Namespace, listen: list[str], connect: list[str]) -> ZenohOptions:
-    """The ZenohOptions of add_zenoh_arguments' flags, ``listen``/``connect`` when none are
-    given (a client: no listen, the router's default endpoint); ValueError, one line."""
-    mode = getattr(args, "mode", "peer")
-    if mode == "client":
-        listen, connect = [], [ROUTER_DEFAULT_CONNECT]
-    listen = args.listen if args.listen is not None else listen
-    connect = args.connect if args.connect is not None else connect
-    for e in (*listen, *connect):
-        check_endpoint(e)
-    user, password = getattr(args, "user", None), None
-    password_file = getattr(args, "password_file", None)
-    if (user is None) != (password_file is None):
-        raise ValueError("--user and --password-file go together: give both or neither")
-    if password_file is not None:
-        password = read_password_file(password_file)
-    options = ZenohOptions(
-        tuple(listen), tuple(connect), bool(args.multicast_scouting), mode, user, password
-    )
-    return check_options(options)
-
-
-@contextmanager
-def stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """SIGINT and SIGTERM set ``stop`` instead of killing the process."""
-
-    def handler(signum: int, frame: Any) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
-def _fail(command: str, exc: BaseException) -> int:
-    print(f"spherebench {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-    return 2
-
-
 def cmd_twin(args: argparse.Namespace) -> int:
     """``spherebench twin``: the live twin over Zenoh until SIGINT/SIGTERM (or --duration)."""
     stop = threading.Event()
@@ -202,10 +151,10 @@ def _twin(args: argparse.Namespace, stop: threading.Event) -> int:
                 f'{scenario.name}: the live twin needs [drive] mode = "closed-loop", got '
                 f"{scenario.drive.mode!r}"
             )
-        options = _options(args, [TWIN_DEFAULT_LISTEN], [])
+        options = zenoh_options(args, [TWIN_DEFAULT_LISTEN], [])
         session = open_session(options)
     except (ValueError, SessionError) as exc:
-        return _fail("twin", exc)
+        return fail_line("twin", exc)
     try:
         twin = LiveTwin(session, rover, scenario, args.rate, args.duration, stop_event=stop)
         radio = scenario.radio
@@ -235,94 +184,6 @@ def _twin(args: argparse.Namespace, stop: threading.Event) -> int:
         session.close()
 
 
-def cmd_bridge(args: argparse.Namespace) -> int:
-    """``spherebench bridge``: route the ground station's keys to an endpoint until
-    SIGINT/SIGTERM."""
-    stop = threading.Event()
-    with stop_on_signals(stop):  # from the start: a signal at any point is a clean stop
-        return _bridge(args, stop)
-
-
-def _bridge(args: argparse.Namespace, stop: threading.Event) -> int:
-    from bridge.core import Bridge
-    from bridge.status_report import BridgeReport
-
-    try:
-        rover = check_rover(args.rover)
-        options = _options(args, [BRIDGE_DEFAULT_LISTEN], [TWIN_DEFAULT_LISTEN])
-        from bridge.endpoint import parse_endpoint
-
-        parse_endpoint(args.endpoint)  # a bad string fails before any socket is opened
-        session = open_session(options)
-    except (ValueError, SessionError) as exc:
-        return _fail("bridge", exc)
-    try:
-        bridge = Bridge(session, rover, args.endpoint)
-        try:
-            bridge.start()
-        except (ValueError, EndpointError) as exc:
-            return _fail("bridge", exc)
-        print(
-            f"spherebench bridge: rover {rover}, endpoint {bridge.endpoint.text}; zenoh peer "
-            f"{session.zid()} {options.describe()}",
-            flush=True,
-        )
-        statuses: queue.SimpleQueue[dict] = queue.SimpleQueue()
-
-        def on_status(sample: Any) -> None:
-            try:
-                statuses.put(json.loads(sample.payload.to_string()))
-            except ValueError:
-                pass
-
-        sub = None if args.quiet else session.declare_subscriber(bridge.keys.status, on_status)
-        report = BridgeReport()
-        done = False
-        while not done:
-            done = stop.wait(0.2)  # once more after the stop: the statuses still queued
-            while not statuses.empty():
-                for line in report.feed(statuses.get_nowait(), time.monotonic()):
-                    print(f"spherebench bridge: {line}", flush=True)
-        if sub is not None:
-            sub.undeclare()
-        bridge.stop()
-        print("spherebench bridge: stopped", flush=True)
-        return 0
-    finally:
-        session.close()
-
-
-def add_zenoh_arguments(p: argparse.ArgumentParser, listen: str, connect: str) -> None:
-    """--listen, --connect and --multicast-scouting, with their defaults named in --help."""
-    p.add_argument(
-        "--listen", action="append", metavar="EP",
-        help=f"Zenoh endpoint to listen on, repeatable (default {listen})",
-    )  # fmt: skip
-    p.add_argument(
-        "--connect", action="append", metavar="EP",
-        help=f"Zenoh endpoint to connect to, repeatable (default {connect})",
-    )  # fmt: skip
-    p.add_argument(
-        "--multicast-scouting", action="store_true",
-        help="find peers by UDP multicast too (off by default: endpoints are explicit)",
-    )  # fmt: skip
-    p.add_argument(
-        "--mode", choices=MODES, default="peer",
-        help=f"peer (default), or client of a router (spherebench router; connects to "
-        f"{ROUTER_DEFAULT_CONNECT} unless --connect, never listens)",
-    )  # fmt: skip
-    p.add_argument("--user", metavar="NAME", help="log in to the router as NAME (usrpwd)")
-    p.add_argument(
-        "--password-file", metavar="FILE", help="the password of --user, one line in FILE"
-    )
-
-
-QUIET_HELP = (
-    "print only the start and stop lines (not a line on every change: ground station joined or "
-    "left, peer answering or silent, endpoint switched, garbage; nor the frames/s every 10 s)"
-)
-
-
 def _report_twin(twin: LiveTwin, stop: threading.Event, quiet: bool) -> threading.Thread | None:
     """A thread printing the twin's report lines (bridge.status_report) until ``stop``."""
     if quiet:
@@ -345,7 +206,7 @@ def _report_twin(twin: LiveTwin, stop: threading.Event, quiet: bool) -> threadin
 
 
 def add_parsers(sub: Any) -> None:
-    """The ``twin`` and ``bridge`` subcommands, added to ``spherebench``'s subparsers."""
+    """Add ``twin`` to the top-level subparsers."""
     t = sub.add_parser("twin", help="the live twin over Zenoh, paced to the wall clock")
     t.add_argument("--rover", required=True, help="rover name (the <rover> of the Zenoh keys)")
     t.add_argument(
@@ -357,10 +218,3 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     add_zenoh_arguments(t, TWIN_DEFAULT_LISTEN, "nothing")
     t.set_defaults(func=cmd_twin)
-
-    b = sub.add_parser("bridge", help="route the ground station's Zenoh keys to an endpoint")
-    b.add_argument("--rover", required=True, help="rover name (the <rover> of the Zenoh keys)")
-    b.add_argument("--endpoint", required=True, help=f"one of {ACCEPTED_FORMS}")
-    b.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    add_zenoh_arguments(b, BRIDGE_DEFAULT_LISTEN, TWIN_DEFAULT_LISTEN)
-    b.set_defaults(func=cmd_bridge)

@@ -103,7 +103,7 @@ void ls7366r_clear_status(const spi_bus *bus);
 int32_t ls7366r_count_from_bytes(const uint8_t bytes[4]);
 
 /* Both encoders for one tick: LOAD OTR on encoder 1, LOAD OTR on encoder 2 (back to back: the
- * snapshots are one 1-byte transaction apart, DRIVERS.md has the skew in us), then RD OTR on
+ * snapshots are one 1-byte transaction apart, docs/drivers.md has the skew in us), then RD OTR on
  * each. counts[0] = encoder 1 (motor 1), counts[1] = encoder 2 (motor 2). */
 void ls7366r_read_pair(const spi_bus *enc1, const spi_bus *enc2, int32_t counts[2]);
 

@@ -9,14 +9,14 @@
  * LOAD OTR on both back to back, then RD OTR on each), at LS7366R_AVR_SPI_HZ, restoring the
  * NRF24's 8 MHz after each access. Both chips and the NRF24 are SPI mode 0; the bus is used
  * from the main loop only (no interrupt handler touches it), so their transactions never
- * interleave. DRIVERS.md has the wiring, the timing and the skew between the two snapshots.
+ * interleave. docs/drivers.md has the wiring, the timing and the skew between the two snapshots.
  */
 #ifndef DRV_LS7366R_AVR_H
 #define DRV_LS7366R_AVR_H
 
 #include <stdint.h>
 
-/* SCK for the counters, Hz: F_CPU / 8. A conservative choice (DRIVERS.md); 4000000 (F_CPU / 4)
+/* SCK for the counters, Hz: F_CPU / 8. A conservative choice (docs/drivers.md); 4000000 (F_CPU / 4)
  * and 8000000 (F_CPU / 2) are the other settings this driver supports. */
 #ifndef LS7366R_AVR_SPI_HZ
 #define LS7366R_AVR_SPI_HZ 2000000UL

@@ -107,7 +107,7 @@
 
 /* ---- bit timing (section 5) ---------------------------------------------------------------- */
 
-/* 500 kbit/s from the module's 8 MHz crystal (the README's wiring). A bit is SyncSeg + PropSeg
+/* 500 kbit/s from the module's 8 MHz crystal (docs/hil.md's wiring). A bit is SyncSeg + PropSeg
  * + PS1 + PS2 time quanta, TQ = 2 (BRP + 1) / Fosc (equation 5-1):
  *   BRP = 0: TQ = 2 / 8 MHz = 250 ns; 2 us / 250 ns = 8 TQ per bit, exactly 500 000 bit/s;
  *   SyncSeg 1 (fixed), PropSeg 2, PS1 3, PS2 2: 1 + 2 + 3 + 2 = 8;

@@ -3,7 +3,7 @@
  * SPI commands, section 9 register map), over an spi_bus (drv_bus.h).
  *
  * Role: the rover is the PTX (primary transmitter), the USB gateway the PRX
- * (bridge/GATEWAY.md, protocol/nrf24.py): the rover sends its telemetry in data packets, each
+ * (docs/gateway.md, protocol/nrf24.py): the rover sends its telemetry in data packets, each
  * auto-acknowledged and retransmitted up to ARC times; the ground's bytes come back in the ACK
  * payloads the gateway loads, and land in the rover's RX FIFO like received packets.
  * Defaults (nrf24_config_default) equal the gateway's: channel 76 (2476 MHz), 250 kbps,
@@ -91,7 +91,7 @@ typedef struct {
     const spi_bus *bus;
     uint8_t status;      /* STATUS as the last command clocked it out */
     uint8_t pad[3];
-    /* per poll, not per packet (DRIVERS.md): link-quality indications, not exact tallies */
+    /* per poll, not per packet (docs/drivers.md): link-quality indications, not exact tallies */
     uint32_t sent;       /* polls that found TX_DS: payloads acknowledged */
     uint32_t lost;       /* polls that found MAX_RT: transmissions given up, TX FIFO flushed */
     uint32_t retries;    /* OBSERVE_TX ARC_CNT as each of those polls found it */

@@ -9,7 +9,7 @@
  * unknown). It is counted in errors, not in the position, so the position is off by two counts
  * per error and the core sees errors only through telemetry, never as a jump. Three or more
  * counts between two samples alias to one count the other way and cannot be detected: the
- * interrupt must keep up (DRIVERS.md: the speed limit).
+ * interrupt must keep up (docs/drivers.md: the speed limit).
  *
  * Direction: A leading B (A rises while B is low) counts up. Swap A and B at the connector
  * to reverse a motor's sign. The count is an int32 that wraps (modulo 2^32) like the core's

@@ -3,8 +3,8 @@
  *   encoder 1 (motor 1): A = A8 (PK0, PCINT16), B = A9 (PK1, PCINT17)
  *   encoder 2 (motor 2): A = A10 (PK2, PCINT18), B = A11 (PK3, PCINT19)
  * One handler (PCINT2_vect) reads PINK once and steps both decoders (drv_quad.h). The HEDL's
- * line driver outputs go through an AM26C32-class receiver to 5 V logic (DRIVERS.md).
- * Speed limit (DRIVERS.md): the handler takes ~194 cycles, at most ~82 000 edges/s for both
+ * line driver outputs go through an AM26C32-class receiver to 5 V logic (docs/drivers.md).
+ * Speed limit (docs/drivers.md): the handler takes ~194 cycles, at most ~82 000 edges/s for both
  * encoders together: all of the CPU at 0.4 m/s of shell speed; missed edges count as errors.
  */
 #ifndef DRV_QUAD_AVR_H

@@ -1,6 +1,6 @@
 /*
- * The MAVLink signing key and the signing timestamp in the ATmega2560's EEPROM (SIGNING.md "Key
- * provisioning", avr/DRIVERS.md "Signing key and timestamp store").
+ * The MAVLink signing key and the signing timestamp in the ATmega2560's EEPROM
+ * (docs/signing.md "Key provisioning", docs/drivers.md "Signing key and timestamp store").
  *
  * Layout (byte offsets in the 4 KB EEPROM; multi-byte values little endian):
  *   0    key record, 38 B: magic "SBK1" (4), the 32-byte key, CRC-16/CCITT-FALSE (poly 0x1021,
@@ -34,7 +34,7 @@
 #define SIGN_STORE_END (SIGN_STORE_RING_ADDR + SIGN_STORE_SLOTS * SIGN_STORE_SLOT_LEN)
 #define SIGN_STORE_TS_MAX 0xFFFFFFFFFFFFull /* 48 bits */
 
-/* A save every 10 s, and one at every disarm (SIGNING.md: the wear arithmetic). */
+/* A save every 10 s, and one at every disarm (docs/signing.md: the wear arithmetic). */
 #define SIGN_STORE_SAVE_INTERVAL_US 10000000ul
 /* The boot starts signing from the newest record plus this (10 us units): the save interval
  * plus the 8 ticks (80 ms) a record takes to be written, so the start is at or beyond any

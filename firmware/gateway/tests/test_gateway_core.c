@@ -2,7 +2,7 @@
  * tests/fake_nrf24.h: the chip as PRX, rover packets out to the host as PAYLOAD frames, host
  * frames in as ACK payloads (at most 32 bytes each, the TX FIFO 3 deep, GW_QUEUE more waiting),
  * stale payloads dropped, and the STATUS report with its counters every 100 ms, decoded by the
- * gateway's own frame decoder as the host's would (bridge/GATEWAY.md). */
+ * gateway's own frame decoder as the host's would (docs/gateway.md). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
