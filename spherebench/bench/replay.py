@@ -357,7 +357,7 @@ def cmd_bench_replay(args: argparse.Namespace) -> int:
     import sys
 
     from bridge.endpoint import EndpointError
-    from spherebench.output import finite_json
+    from spherebench.output import emit
 
     try:
         report = bench_replay(
@@ -366,10 +366,7 @@ def cmd_bench_replay(args: argparse.Namespace) -> int:
     except (BenchReplayError, EndpointError, OSError) as exc:
         print(f"spherebench bench replay: {exc}", file=sys.stderr)
         return 2
-    if args.json:
-        print(json.dumps(finite_json(report), indent=2))
-    else:
-        print("\n".join(format_bench_replay(report)))
+    emit(report, args.json, format_bench_replay(report), drop=())
     return 0 if report["target"]["met"] else 1
 
 

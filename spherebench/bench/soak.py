@@ -367,9 +367,9 @@ def cmd_bench_soak(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"spherebench: error: {exc}", file=sys.stderr)
         return 2
-    from spherebench.output import finite_json
+    from spherebench.output import emit
 
-    print(json.dumps(finite_json(report), indent=2) if args.json else format_soak(report))
+    emit(report, args.json, [format_soak(report)], drop=())
     ok = report["frames_lost_unmodelled"] == 0 and report["failsafe_stop_s"] is not None
     return 0 if ok else 1
 

@@ -255,12 +255,9 @@ def run_gcs(args: argparse.Namespace) -> dict:
 
 def report_summary(summary: dict, as_json: bool) -> None:
     """Print a mission summary as JSON or as format_summary's lines."""
-    if as_json:
-        from spherebench.output import finite_json
+    from spherebench.output import emit
 
-        print(json.dumps(finite_json(summary), indent=2))
-        return
-    print("\n".join(format_summary(summary)))
+    emit(summary, as_json, format_summary(summary), drop=())
 
 
 def format_summary(s: dict) -> list[str]:

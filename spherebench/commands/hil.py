@@ -7,7 +7,6 @@ over CAN) and the CAN counters of both sides.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 from typing import Any
@@ -153,7 +152,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     """``spherebench hil``: exit 0 when the board flew the run, 1 when it never answered or a
     target missed, 2 on bad input."""
     from sim.scenario import ScenarioError, load_scenario
-    from spherebench.output import finite_json
+    from spherebench.output import emit
 
     try:
         interface, channel = parse_can_spec(args.can)
@@ -189,10 +188,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     summary["bus"] = f"{interface}:{channel}"
     summary["targets"] = target_checks(scenario.name, summary["metrics"])
     answered = summary["can"]["frames_rx"]["setpoint"] > 0
-    if args.json:
-        print(json.dumps(finite_json(summary), indent=2))
-    else:
-        print("\n".join(format_summary(summary)))
+    emit(summary, args.json, format_summary(summary), drop=())
     if not answered:
         print(
             f"spherebench: the board never answered on {interface}:{channel}: is it powered, "

@@ -11,7 +11,6 @@ departs (a regression check for firmware changes), 2 with one line for a bad log
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ def cmd_resim(args: argparse.Namespace) -> int:
     from sim.firmware import PARAM_NAMES, FirmwareError
     from sim.runner import SimulationError
     from sim.scenario import ScenarioError
-    from spherebench.output import finite_json
+    from spherebench.output import emit
 
     try:
         params = parse_overrides(
@@ -45,10 +44,7 @@ def cmd_resim(args: argparse.Namespace) -> int:
     except SimulationError as exc:
         print(f"spherebench: simulation failed: {exc}", file=sys.stderr)
         return 1
-    if args.json:
-        print(json.dumps(finite_json(report), indent=2))
-    else:
-        print("\n".join(format_resim(report)))
+    emit(report, args.json, format_resim(report), drop=())
     return 0 if report["ok"] else 1
 
 
